@@ -88,7 +88,8 @@ def test_monitor_names_the_node_with_a_non_finite_state():
     mujoco.mj_step(model, data, 10)
     monitor.check(data)
     data.qvel[1] = np.nan  # n4's y velocity
-    with pytest.raises(DivergenceError, match=r"t = 0\.0100 s: non-finite state at \['n4'\]"):
+    at = f"{10 * model.opt.timestep:.4f}".replace(".", r"\.")
+    with pytest.raises(DivergenceError, match=rf"t = {at} s: non-finite state at \['n4'\]"):
         monitor.check(data)
 
 

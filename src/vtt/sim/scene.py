@@ -21,11 +21,13 @@ from vtt.truss.model import Truss
 #: Radius of a node sphere [m], the configuration library's (the grasp geometry uses it).
 NODE_RADIUS = NODE_SPHERE_RADIUS
 
-#: Physics timestep [s]. 1 ms keeps the member springs (2e4 N/m on ~1 kg lumped
-#: node masses, omega ~ 200 rad/s, explicit bound 2/omega ~ 10 ms) a factor of ten
-#: inside the stability bound of :mod:`vtt.sim.stability`, resolves the stiff
-#: sphere-box contacts of a 60 N grasp, and divides every module rate of 1 kHz or below.
-TIMESTEP = 1e-3
+#: Physics timestep [s]. 2.5 ms keeps the member springs (2e4 N/m on ~1-3 kg lumped
+#: node masses of the library, omega <= 150 rad/s, explicit bound 2/omega >= 13 ms)
+#: inside the bound of :mod:`vtt.sim.stability` with its safety factor of one half; it is
+#: half the contacts' 5 ms time constant (MuJoCo's limit for a stiff, resolved contact:
+#: the 60 N grasp sinks ~0.5 mm into the pads) and divides the 10 ms module period. A
+#: 1 ms step gives the same grasp to 0.1 mm and 1 N of member force at 2.5 times the cost.
+TIMESTEP = 2.5e-3
 
 #: Axial damping of a member [N s/m]. Not given. The nylon band column and its
 #: gear train dissipate a lot; 100 N s/m is a damping ratio of ~0.2 for one
