@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from vtt.errors import SimulationError
-from vtt.sim.link import LinkParams, RadioLink
+from vtt.sim.link import LinkParams, RadioLinks
 
 N = 20_000  # messages per statistical test
 SIZE = 64  # payload [bytes]
@@ -18,13 +18,32 @@ SIZE = 64  # payload [bytes]
 
 def run(params, n=N, gap=0.01, size=SIZE, seed=0):
     """Send ``n`` numbered messages ``gap`` [s] apart, deliver everything, return the link."""
-    link = RadioLink(params, np.random.default_rng(seed))
+    link = Single(params, np.random.default_rng(seed))
     delivered = []
     for i in range(n):
         link.send(i * gap, i, size)
         delivered += link.deliver(i * gap)
     delivered += link.deliver(math.inf)
     return link, delivered
+
+
+class Single:
+    """One link of a bank of one, with scalar payloads."""
+
+    def __init__(self, params, rng):
+        self.bank = RadioLinks(params, 1, rng)
+
+    def send(self, now, payload, size):
+        self.bank.send(now, [payload], size)
+
+    def deliver(self, now):
+        return [payload for _, payload in self.bank.deliver(now)]
+
+    def next_arrival(self):
+        return self.bank.next_arrival()
+
+    def statistics(self):
+        return self.bank.statistics(0)
 
 
 def test_airtime_is_preamble_plus_frame_bits_at_1_mbit():
@@ -59,7 +78,7 @@ def test_latency_mean_and_percentiles_match_the_shifted_exponential():
 
 def test_nothing_arrives_before_its_latency_and_everything_arrives_after():
     params = LinkParams(jitter_mean=0.0, loss_probability=0.0)
-    link = RadioLink(params, np.random.default_rng(0))
+    link = Single(params, np.random.default_rng(0))
     link.send(1.0, "state", 40)
     due = 1.0 + params.fixed_latency(40)
     assert link.deliver(due - 1e-9) == []
@@ -122,7 +141,7 @@ def test_same_seed_gives_the_same_sequence_and_another_seed_does_not():
 
 
 def test_oversized_payloads_and_time_going_backwards_are_refused():
-    link = RadioLink(LinkParams(), np.random.default_rng(0))
+    link = Single(LinkParams(), np.random.default_rng(0))
     with pytest.raises(SimulationError, match="250"):
         link.send(0.0, b"x", 251)
     with pytest.raises(SimulationError, match="payload size"):
@@ -152,3 +171,40 @@ def test_nonsense_link_parameters_raise_naming_the_value(name, value):
     with pytest.raises(SimulationError, match=name) as info:
         LinkParams(**{name: value})
     assert isinstance(info.value, ValueError)
+
+
+def test_links_of_a_bank_lose_and_delay_independently_of_each_other():
+    """Twelve links sent to together: per-link loss at the configured rate, and a loss on
+    one link says nothing about its neighbour (the joint loss rate is the product)."""
+    p, links, n = 0.2, 12, 5000
+    bank = RadioLinks(LinkParams(loss_probability=p), links, np.random.default_rng(1))
+    received = np.zeros((n, links), dtype=bool)
+    for k in range(n):
+        bank.send(k * 0.02, [(k, i) for i in range(links)], SIZE)
+        for link, (sent, i) in bank.deliver(k * 0.02 + 0.01):
+            assert link == i
+            received[sent, i] = True
+    lost = ~received
+    for i in range(links):
+        stats = bank.statistics(i)
+        assert stats.sent == n and stats.lost == lost[:, i].sum() and stats.in_flight == 0
+        assert abs(stats.loss_rate - p) < 5 * math.sqrt(p * (1 - p) / n)
+    both = (lost[:, :-1] & lost[:, 1:]).mean()
+    assert abs(both - p * p) < 5 * math.sqrt(p * p * (1 - p * p) / (n * (links - 1)))
+
+
+def test_a_bank_sends_to_a_subset_and_keeps_each_links_order_and_clock():
+    params = LinkParams(jitter_mean=5e-3, loss_probability=0.0)
+    bank = RadioLinks(params, 3, np.random.default_rng(2))
+    for k in range(400):
+        bank.send(k * 1e-3, [k], SIZE, links=[k % 2])  # links 0 and 1 only
+    arrived = bank.deliver(math.inf)
+    assert bank.statistics(2).sent == 0 and bank.statistics(0).sent == 200
+    for link in (0, 1):
+        order = [payload for i, payload in arrived if i == link]
+        assert order == sorted(order) and len(order) == 200
+    bank.send(5.0, ["late"], SIZE, links=[2])
+    with pytest.raises(SimulationError, match="backwards"):
+        bank.send(1.0, ["early", "early"], SIZE, links=[2, 0])
+    with pytest.raises(SimulationError, match="one payload per link"):
+        bank.send(6.0, ["a", "b"], SIZE, links=[1])

@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH, MODE_NAMES, MODE_PWM
 
 
-@dataclass(frozen=True)
-class ModuleState:
-    """What one member module reports.
+class ModuleState(NamedTuple):
+    """What one member module reports (a named tuple: a backend builds one per module at
+    the report rate).
 
     Attributes:
         length: Member length from the tooth count [m].

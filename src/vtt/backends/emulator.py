@@ -2,7 +2,7 @@
 
 host (:class:`~vtt.backends.bridge.HardwareBackend`, pyserial) -> pseudo-terminal
 -> master firmware (:mod:`vttfw.master`) -> simulated ESP-NOW
-(:class:`vtt.sim.link.RadioLink`, one per direction and module) -> member
+(:class:`vtt.sim.link.RadioLinks`, one link per direction and module) -> member
 firmware (:mod:`vttfw.member`, on :class:`vttfw.hw.MemberBoard`) -> stand-in
 ``machine``/``espnow``/``network`` defined here -> simulated actuators and
 sensors (:class:`vtt.sim.backend.TrussPlant`).
@@ -48,7 +48,7 @@ from vtt.backends.robot import Robot, RobotModule
 from vtt.errors import BackendError
 from vtt.signals import MemberCommand, Observation
 from vtt.sim.backend import SimParams, TrussPlant
-from vtt.sim.link import RadioLink
+from vtt.sim.link import RadioLinks
 from vtt.sim.scene import Scene
 from vttfw.hw import MEMBER_PINS, Clock, MasterBoard, MemberBoard
 from vttfw.master import MasterFirmware
@@ -311,10 +311,10 @@ class Emulator:
         self.robot_id = robot_id
         self._rng = np.random.default_rng([seed, 2])
         names = self.plant.member_names
-        link_rngs = np.random.default_rng([seed, 1]).spawn(2 * len(names))
+        down_rng, up_rng = np.random.default_rng([seed, 1]).spawn(2)
         link = params.link
-        self._down = [RadioLink(link, r) for r in link_rngs[: len(names)]] if link else None
-        self._up = [RadioLink(link, r) for r in link_rngs[len(names) :]] if link else None
+        self._down = RadioLinks(link, len(names), down_rng) if link else None
+        self._up = RadioLinks(link, len(names), up_rng) if link else None
         report_ms = int(round(params.report_period * 1000))
         self.modules = []
         for i in range(len(names)):
@@ -384,12 +384,13 @@ class Emulator:
         if links is None:
             receiver.inbox.append(self._corrupt_radio(message))
         else:
-            links[index].send(now, message, len(message[1]))
+            links.send(now, [message], len(message[1]), [index])
 
-    def _deliver(self, links, index, now, receiver) -> None:
+    def _deliver(self, links, now, receivers) -> None:
+        """Hand what arrived on ``links`` by ``now`` to ``receivers(module index)``."""
         if links is not None:
-            for message in links[index].deliver(now):
-                receiver.inbox.append(self._corrupt_radio(message))
+            for index, message in links.deliver(now):
+                receivers(index).inbox.append(self._corrupt_radio(message))
 
     def _corrupt_radio(self, message):
         if self.faults.radio_corruption and self._rng.random() < self.faults.radio_corruption:
@@ -415,12 +416,11 @@ class Emulator:
         start_ms = self.now_ms()
         for ms in range(start_ms, start_ms + self.period_ms, MASTER_POLL_MS):
             self._master_ms = ms
-            for module in self.modules:
-                self._deliver(self._up, module.index, ms / 1000.0, self.master_air)
+            self._deliver(self._up, ms / 1000.0, lambda _: self.master_air)
             self.master.poll()
         now = self.plant.time
+        self._deliver(self._down, now, lambda index: self.modules[index].air)
         for module in self.modules:
-            self._deliver(self._down, module.index, now, module.air)
             if module.powered:
                 module.firmware.poll()
             else:

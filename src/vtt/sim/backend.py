@@ -29,7 +29,7 @@ from vtt.backends.runner import check_period
 from vtt.errors import BackendError, SimulationError
 from vtt.signals import MemberCommand, ModuleState, Observation
 from vtt.sim.actuator import SpiralZipperParams, extension_rate
-from vtt.sim.link import LinkParams, RadioLink
+from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.mjcf import SceneIndex, build_model, reset
 from vtt.sim.scene import Scene
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
@@ -135,12 +135,14 @@ class TrussPlant:
         """Raw HX711 counts and quadrature counts of every member now, int64 arrays (M,)."""
         return self._reading.counts, self._counts
 
-    def actuate(self, pwm: np.ndarray) -> None:
+    def actuate(self, pwm: np.ndarray | list[float]) -> None:
         """Motor PWM of every member in [-1, 1], held until the next call."""
-        pwm = np.asarray(pwm, dtype=float)
-        if pwm.shape != self._pwm.shape or not np.all(np.isfinite(pwm)):
+        u = np.array(pwm, dtype=float)
+        if u.shape != self._pwm.shape or not np.isfinite(u).all():
             raise SimulationError(f"pwm must be {self._pwm.size} finite values, got {pwm!r}")
-        self._pwm = np.clip(pwm, -1.0, 1.0)
+        np.minimum(u, 1.0, out=u)
+        np.maximum(u, -1.0, out=u)
+        self._pwm = u
 
     def step_period(self) -> None:
         """Advance one module period: actuator rates from the held PWM, then physics."""
@@ -197,6 +199,13 @@ class TrussPlant:
         return out
 
 
+def _state_of(module: MemberModule) -> ModuleState:
+    """What ``module`` reports now."""
+    return ModuleState(
+        module.length, module.force, module.pwm, module.mode, module.status, module.time
+    )
+
+
 class SimBackend(Backend):
     """The digital twin: plant, one simulated member module per member, radio links.
 
@@ -213,15 +222,16 @@ class SimBackend(Backend):
         self.timestep = params.plant.module_period
         self._report_every = check_period(params.report_period, self.timestep)
         names = self.plant.member_names
-        link_rngs = np.random.default_rng([seed, 1]).spawn(2 * len(names))
+        down_rng, up_rng = np.random.default_rng([seed, 1]).spawn(2)
         self._down = self._up = None
-        if params.link is not None:
-            self._down = [RadioLink(params.link, r) for r in link_rngs[: len(names)]]
-            self._up = [RadioLink(params.link, r) for r in link_rngs[len(names) :]]
+        if params.link is not None:  # one link each way per module
+            self._down = RadioLinks(params.link, len(names), down_rng)
+            self._up = RadioLinks(params.link, len(names), up_rng)
+        self._member_index = {name: i for i, name in enumerate(names)}
         self._build_modules(params.module)
         self._command_bytes = command_frame_bytes(len(names))
         self._ticks = 0
-        self._host_states = [self._state_of(i) for i in range(len(names))]
+        self._host_states = [_state_of(m) for m in self.modules]
         self._started = False
 
     # --- modules ------------------------------------------------------------------------
@@ -249,11 +259,7 @@ class SimBackend(Backend):
         except ValueError as exc:
             raise BackendError(f"bad module settings: {exc}") from exc
         self.params = replace(self.params, module={**self.params.module, **settings})
-        self._host_states = [self._state_of(i) for i in range(len(self.modules))]
-
-    def _state_of(self, i: int) -> ModuleState:
-        m = self.modules[i]
-        return ModuleState(m.length, m.force, m.pwm, m.mode, m.status, m.time)
+        self._host_states = [_state_of(m) for m in self.modules]
 
     # --- Backend ------------------------------------------------------------------------
     @property
@@ -271,22 +277,26 @@ class SimBackend(Backend):
 
     def write(self, commands: Mapping[str, MemberCommand]) -> None:
         now = self.plant.time
-        names = self.plant.member_names
-        unknown = set(commands) - set(names)
-        if unknown:
+        index = self._member_index
+        if not commands.keys() <= index.keys():
+            unknown = sorted(set(commands) - set(index))
             raise BackendError(
-                f"commands for unknown members {sorted(unknown)}; members: {list(names)}"
+                f"commands for unknown members {unknown}; members: {list(self.member_names)}"
             )
-        size = self._command_bytes
-        for i, name in enumerate(names):
-            if name not in commands:
-                continue
-            message = commands[name].wire()
-            if self._down is None:
-                mode, setpoint, rate = message
+        if len(commands) == len(index):  # every member, sent in member order
+            members = None
+            messages = [commands[name].wire() for name in self.plant.member_names]
+        else:
+            members = sorted(index[name] for name in commands)
+            names = self.plant.member_names
+            messages = [commands[names[i]].wire() for i in members]
+        if self._down is None:
+            for i, (mode, setpoint, rate) in zip(
+                members or range(len(index)), messages, strict=True
+            ):
                 self.modules[i].command(mode, setpoint, now, rate)
-            else:
-                self._down[i].send(now, message, size)
+        else:
+            self._down.send(now, messages, self._command_bytes, members)
 
     def advance(self, duration: float) -> None:
         self._started = True
@@ -297,27 +307,28 @@ class SimBackend(Backend):
     def _tick(self) -> None:
         plant = self.plant
         now = plant.time
-        if self._down is not None:
-            for link, module in zip(self._down, self.modules, strict=True):
-                for mode, setpoint, rate in link.deliver(now):
-                    module.command(mode, setpoint, now, rate)
+        modules = self.modules
+        down, up = self._down, self._up
+        if down is not None and down.next_arrival() <= now:
+            for i, (mode, setpoint, rate) in down.deliver(now):
+                modules[i].command(mode, setpoint, now, rate)
         raw, counts = plant.sense()
-        ticks = zip(self.modules, raw.tolist(), counts.tolist(), strict=True)  # Python ints
-        pwm = np.array([m.tick(now, r, c) for m, r, c in ticks])
-        plant.actuate(pwm)
+        ticks = zip(
+            modules, raw.tolist(), counts.tolist(), strict=True
+        )  # Python ints, as on the device
+        plant.actuate([m.tick(now, r, c) for m, r, c in ticks])
         self._ticks += 1
         if self._ticks % self._report_every == 0:
-            for i in range(len(self.modules)):
-                state = self._state_of(i)
-                if self._up is None:
-                    self._host_states[i] = state
-                else:
-                    self._up[i].send(now, (i, state), STATE_FRAME_BYTES)
-        if self._up is not None:
-            for link in self._up:
-                for i, state in link.deliver(now):
-                    if state.time >= self._host_states[i].time:  # drop stale duplicates
-                        self._host_states[i] = state
+            states = [_state_of(m) for m in modules]
+            if up is None:
+                self._host_states = states
+            else:
+                up.send(now, states, STATE_FRAME_BYTES)
+        if up is not None and up.next_arrival() <= now:
+            host = self._host_states
+            for i, state in up.deliver(now):
+                if state.time >= host[i].time:  # drop stale duplicates
+                    host[i] = state
         plant.step_period()
 
     def stop(self) -> None:
@@ -331,9 +342,9 @@ class SimBackend(Backend):
 
     def link_statistics(self) -> dict[str, Any]:
         """Loss and latency of each direction of the radio link (None for an ideal link)."""
-        if self._down is None:
+        if self._down is None or self._up is None:
             return {}
         return {
-            "down": [link.statistics() for link in self._down],
-            "up": [link.statistics() for link in self._up or []],
+            "down": [self._down.statistics(i) for i in range(self._down.n)],
+            "up": [self._up.statistics(i) for i in range(self._up.n)],
         }

@@ -1,8 +1,8 @@
 r"""An ESP-NOW-like radio link: latency, jitter, loss (with bursts), duplication, order.
 
-One :class:`RadioLink` is one direction between the master ESP32 and one
-member module (so a truss of M members has 2 M links, each with its own
-generator). Messages are opaque payloads; the link only decides when, and
+One link of a :class:`RadioLinks` bank is one direction between the master ESP32
+and one member module (so a truss of M members has 2 M links in two banks; the links
+of a bank draw independent numbers from the bank's generator). Messages are opaque payloads; the link only decides when, and
 whether, each one arrives.
 
 Latency of a message of ``n`` payload bytes:
@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -129,8 +130,8 @@ class LinkStatistics:
     """Counts and latencies of one link so far.
 
     Attributes:
-        sent: Messages handed to :meth:`RadioLink.send`.
-        delivered: Copies returned by :meth:`RadioLink.deliver` (duplicates included).
+        sent: Messages handed to :meth:`RadioLinks.send`.
+        delivered: Copies returned by :meth:`RadioLinks.deliver` (duplicates included).
         lost: Messages that will never arrive.
         duplicated: Extra copies created.
         in_flight: Copies not yet delivered.
@@ -161,28 +162,50 @@ class LinkStatistics:
         return float(np.percentile(self.latencies, q)) if self.latencies.size else math.nan
 
 
-class RadioLink:
-    """One direction of a simulated ESP-NOW link, seeded by ``rng``."""
+class RadioLinks:
+    """``n`` independent links of one direction (one per module), seeded by ``rng``.
 
-    def __init__(self, params: LinkParams, rng: np.random.Generator) -> None:
+    Each link has its own loss and burst state, its own order and its own
+    statistics; the random draws of a batch of sends come from ``rng`` at once,
+    which is what makes twelve links cost about as much as one.
+    """
+
+    def __init__(self, params: LinkParams, n: int, rng: np.random.Generator) -> None:
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise SimulationParameterError(f"number of links must be an integer >= 1, got {n!r}")
         self.params = params
+        self.n = int(n)
         self._rng = rng
-        self._queue: list[tuple[float, int, float, Any]] = []  # (arrival, seq, sent, payload)
+        self._all = np.arange(self.n)
+        # One queue for every link: (arrival, seq, link, sent, payload). Arrivals of one
+        # link never tie out of order: seq breaks ties in send order.
+        self._queue: list[tuple[float, int, int, float, Any]] = []
         self._seq = 0
-        self._last_send = -math.inf
-        self._last_arrival = -math.inf
-        self._in_burst = False
-        self._sent = self._delivered = self._lost = self._duplicated = 0
-        self._latencies: list[float] = []
+        self._last_send = np.full(self.n, -math.inf)
+        self._last_arrival = np.full(self.n, -math.inf)
+        self._in_burst = np.zeros(self.n, dtype=bool)
+        self._sent = np.zeros(self.n, dtype=np.int64)
+        self._lost = np.zeros(self.n, dtype=np.int64)
+        self._duplicated = np.zeros(self.n, dtype=np.int64)
+        self._latencies: list[list[float]] = [[] for _ in range(self.n)]
 
-    def send(self, now: float, payload: Any, size_bytes: int) -> None:
-        """Hand ``payload`` of ``size_bytes`` to the radio at time ``now`` [s]."""
+    def send(
+        self,
+        now: float,
+        payloads: Sequence[Any],
+        size_bytes: int,
+        links: Sequence[int] | np.ndarray | None = None,
+    ) -> None:
+        """Hand ``payloads[j]`` (``size_bytes`` each) to link ``links[j]`` at time ``now`` [s].
+
+        ``links`` defaults to every link, in order (one payload per link).
+        """
         p = self.params
         now = finite(now, "send time")
-        if now < self._last_send:
+        index = self._all if links is None else np.asarray(links, dtype=np.intp)
+        if len(payloads) != index.size:
             raise SimulationParameterError(
-                f"send time {now} is before the previous send ({self._last_send}); "
-                "time must not go backwards"
+                f"{len(payloads)} payloads for {index.size} links: give one payload per link"
             )
         if (
             isinstance(size_bytes, bool)
@@ -192,58 +215,77 @@ class RadioLink:
             raise SimulationParameterError(
                 f"payload size must be 0..{p.max_payload} bytes (ESP-NOW), got {size_bytes!r}"
             )
-        self._last_send = now
-        self._sent += 1
-        rng = self._rng
-        # Gilbert-Elliott: the burst state changes once per message.
-        if self._in_burst:
-            self._in_burst = rng.random() >= 1.0 / p.burst_mean_length
-        elif p.burst_start_probability > 0.0:
-            self._in_burst = rng.random() < p.burst_start_probability
-        if self._in_burst or rng.random() < p.loss_probability:
-            self._lost += 1
+        if index.size == 0:
             return
-        fixed = p.fixed_latency(size_bytes)
-        arrival = self._arrival(now + fixed + rng.exponential(p.jitter_mean))
-        self._push(arrival, now, payload)
-        if p.duplicate_probability > 0.0 and rng.random() < p.duplicate_probability:
-            # The retransmission follows the first copy by one more frame and wait.
-            again = arrival + p.airtime(size_bytes) + rng.exponential(p.jitter_mean)
-            self._push(self._arrival(again), now, payload)
-            self._duplicated += 1
+        if (self._last_send[index] > now).any():
+            raise SimulationParameterError(
+                f"send time {now} is before a previous send ({self._last_send[index].max()}); "
+                "time must not go backwards"
+            )
+        self._last_send[index] = now
+        self._sent[index] += 1
+        rng = self._rng
+        k = index.size
+        lost = rng.random(k) < p.loss_probability
+        if p.burst_start_probability > 0.0 or self._in_burst.any():
+            # Gilbert-Elliott: each link's burst state changes once per message.
+            draw = rng.random(k)
+            was = self._in_burst[index]
+            burst = np.where(was, draw >= 1.0 / p.burst_mean_length,
+                             draw < p.burst_start_probability)  # fmt: skip
+            self._in_burst[index] = burst
+            lost |= burst
+        arrival = now + p.fixed_latency(size_bytes) + rng.exponential(p.jitter_mean, k)
+        duplicate = (
+            rng.random(k) < p.duplicate_probability if p.duplicate_probability > 0.0 else None
+        )
+        if lost.any():
+            np.add.at(self._lost, index[lost], 1)
+        for j in np.flatnonzero(~lost).tolist():
+            i = int(index[j])
+            t = self._arrival(i, float(arrival[j]))
+            self._push(t, i, now, payloads[j])
+            if duplicate is not None and duplicate[j]:
+                # The retransmission follows the first copy by one more frame and wait.
+                again = t + p.airtime(size_bytes) + float(rng.exponential(p.jitter_mean))
+                self._push(self._arrival(i, again), i, now, payloads[j])
+                self._duplicated[i] += 1
 
-    def _arrival(self, arrival: float) -> float:
+    def _arrival(self, link: int, arrival: float) -> float:
         if self.params.preserve_order:
-            arrival = max(arrival, self._last_arrival)
-            self._last_arrival = arrival
+            arrival = max(arrival, self._last_arrival[link])
+            self._last_arrival[link] = arrival
         return arrival
 
-    def _push(self, arrival: float, sent: float, payload: Any) -> None:
-        heapq.heappush(self._queue, (arrival, self._seq, sent, payload))
+    def _push(self, arrival: float, link: int, sent: float, payload: Any) -> None:
+        heapq.heappush(self._queue, (arrival, self._seq, link, sent, payload))
         self._seq += 1
 
-    def deliver(self, now: float) -> list[Any]:
-        """Payloads arrived by ``now`` [s] and not yet delivered, in arrival order."""
+    def deliver(self, now: float) -> list[tuple[int, Any]]:
+        """``(link, payload)`` of the copies arrived by ``now`` [s], in arrival order."""
         out = []
         queue = self._queue
+        latencies = self._latencies
         while queue and queue[0][0] <= now:
-            arrival, _, sent, payload = heapq.heappop(queue)
-            self._latencies.append(arrival - sent)
-            out.append(payload)
-        self._delivered += len(out)
+            arrival, _, link, sent, payload = heapq.heappop(queue)
+            latencies[link].append(arrival - sent)
+            out.append((link, payload))
         return out
 
     def next_arrival(self) -> float:
-        """Arrival time of the next copy in flight [s] (inf if none)."""
+        """Arrival time of the next copy in flight on any link [s] (inf if none)."""
         return self._queue[0][0] if self._queue else math.inf
 
-    def statistics(self) -> LinkStatistics:
-        """Counts and latencies so far."""
+    def statistics(self, link: int) -> LinkStatistics:
+        """Counts and latencies of link ``link`` so far."""
+        if not 0 <= link < self.n:
+            raise SimulationParameterError(f"link must be in 0..{self.n - 1}, got {link!r}")
+        latencies = np.array(self._latencies[link])
         return LinkStatistics(
-            sent=self._sent,
-            delivered=self._delivered,
-            lost=self._lost,
-            duplicated=self._duplicated,
-            in_flight=len(self._queue),
-            latencies=np.array(self._latencies),
+            sent=int(self._sent[link]),
+            delivered=latencies.size,
+            lost=int(self._lost[link]),
+            duplicated=int(self._duplicated[link]),
+            in_flight=sum(1 for item in self._queue if item[2] == link),
+            latencies=latencies,
         )
