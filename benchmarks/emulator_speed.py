@@ -33,8 +33,10 @@ CONTROL_PERIOD = 0.02
 
 
 def tick_times(backend, seconds):
-    commands = {name: MemberCommand.length_mode(backend.read().modules[name].length)
-                for name in backend.member_names}
+    commands = {
+        name: MemberCommand.length_mode(backend.read().modules[name].length)
+        for name in backend.member_names
+    }
     times = []
     for _ in range(int(seconds / CONTROL_PERIOD)):
         t0 = time.perf_counter()
@@ -81,8 +83,10 @@ def main():
     modules = len(emulated.member_names)
     command_rate, state_rate, command_bytes = codec_rate(modules)
     link = LinkParams()
-    airtime = (link.airtime(command_bytes) / CONTROL_PERIOD
-               + modules * link.airtime(p.HEADER_SIZE + 21 + 8) / 0.02)
+    airtime = (
+        link.airtime(command_bytes) / CONTROL_PERIOD
+        + modules * link.airtime(p.HEADER_SIZE + 21 + 8) / 0.02
+    )
     rows = {
         "tick_direct_ms": 1e3 * float(np.median(direct_times)),
         "tick_emulated_ms": 1e3 * float(np.median(emulated_times)),

@@ -82,6 +82,10 @@ class Recording:
         return cls(tuple(header["members"]), signals, header["metadata"])
 
 
+#: Types of the diagnostics a recording keeps (one value per tick).
+_RECORDABLE = (int, float, np.ndarray, list, tuple, bool, np.generic)
+
+
 class _Recorder:
     def __init__(self, members: tuple[str, ...]) -> None:
         self.members = members
@@ -91,23 +95,25 @@ class _Recorder:
         self.rows.setdefault(name, []).append(value)
 
     def tick(self, t: float, obs: Observation, cmd: Command, extra: Mapping[str, Any]) -> None:
-        states = [obs.modules[m] for m in self.members]
-        self.add("time", t)
-        self.add("length", [s.length for s in states])
-        self.add("force", [s.force for s in states])
-        self.add("pwm", [s.pwm for s in states])
-        self.add("mode", [s.mode for s in states])
-        self.add("status", [s.status for s in states])
+        modules = obs.modules
+        length, force, pwm, mode, status, _ = zip(*[modules[m] for m in self.members], strict=True)
+        add = self.add
+        add("time", t)
+        add("length", length)
+        add("force", force)
+        add("pwm", pwm)
+        add("mode", mode)
+        add("status", status)
         commands = [cmd.members.get(m) for m in self.members]
-        self.add("cmd_mode", [c.mode if c else -1 for c in commands])
-        self.add("cmd_force", [c.force if c else math.nan for c in commands])
-        self.add("cmd_length", [c.length if c else math.nan for c in commands])
-        self.add("saturated", [m in cmd.saturated for m in self.members])
-        self.add("cmd_valid", cmd.valid)
+        add("cmd_mode", [c.mode if c else -1 for c in commands])
+        add("cmd_force", [c.force if c else math.nan for c in commands])
+        add("cmd_length", [c.length if c else math.nan for c in commands])
+        add("saturated", [m in cmd.saturated for m in self.members])
+        add("cmd_valid", cmd.valid)
         for source in (cmd.info, extra):
             for key, value in source.items():
-                if isinstance(value, (int, float, np.ndarray, list, tuple, bool, np.generic)):
-                    self.add(key, value)
+                if isinstance(value, _RECORDABLE):
+                    add(key, value)
 
     def finish(self, metadata: dict[str, Any]) -> Recording:
         signals = {}

@@ -148,20 +148,20 @@ def extension_rate(
     """
     u = np.array(pwm, dtype=float, ndmin=1)
     lo, hi = limits
+    # In-place operations on few arrays: this runs for every member at the module rate.
     direction = np.sign(u)
     # At a limit the motor has no drive in that direction (the module's limit guard).
     direction *= np.where(direction > 0.0, length < hi, length > lo)
-    drive = np.abs(u)
     # Only a load against the drive counts: a self-locking drive is never helped along.
-    opposing = np.multiply(axial_force, direction)
+    opposing = axial_force * direction
     np.maximum(opposing, 0.0, out=opposing)
-    # In-place operations: this runs for every member at the module rate.
+    opposing *= 1.0 / params.stall_force
+    drive = np.abs(u)
     rate = np.minimum(drive, 1.0)
-    rate -= opposing * (1.0 / params.stall_force)
+    rate -= opposing
     np.maximum(rate, 0.0, out=rate)
-    rate *= drive >= params.breakaway_pwm
     rate *= direction
-    rate *= params.free_speed
+    rate *= (drive >= params.breakaway_pwm) * params.free_speed
     return rate
 
 

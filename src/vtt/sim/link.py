@@ -182,7 +182,7 @@ class RadioLinks:
         self._queue: list[tuple[float, int, int, float, Any]] = []
         self._seq = 0
         self._last_send = np.full(self.n, -math.inf)
-        self._last_arrival = np.full(self.n, -math.inf)
+        self._last_arrival = [-math.inf] * self.n  # per link, for preserve_order
         self._in_burst = np.zeros(self.n, dtype=bool)
         self._sent = np.zeros(self.n, dtype=np.int64)
         self._lost = np.zeros(self.n, dtype=np.int64)
@@ -239,27 +239,34 @@ class RadioLinks:
         duplicate = (
             rng.random(k) < p.duplicate_probability if p.duplicate_probability > 0.0 else None
         )
+        kept = payloads
         if lost.any():
             np.add.at(self._lost, index[lost], 1)
-        for j in np.flatnonzero(~lost).tolist():
-            i = int(index[j])
-            t = self._arrival(i, float(arrival[j]))
-            self._push(t, i, now, payloads[j])
-            if duplicate is not None and duplicate[j]:
-                # The retransmission follows the first copy by one more frame and wait.
-                again = t + p.airtime(size_bytes) + float(rng.exponential(p.jitter_mean))
-                self._push(self._arrival(i, again), i, now, payloads[j])
-                self._duplicated[i] += 1
+            keep = ~lost
+            arrival, index = arrival[keep], index[keep]
+            kept = [payloads[j] for j in np.flatnonzero(keep).tolist()]
+            duplicate = None if duplicate is None else duplicate[keep]
+        self._enqueue(now, arrival, index, kept)
+        if duplicate is not None and duplicate.any():
+            # The retransmission follows the first copy by one more frame and wait.
+            again = arrival[duplicate] + p.airtime(size_bytes)
+            again += rng.exponential(p.jitter_mean, again.size)
+            np.add.at(self._duplicated, index[duplicate], 1)
+            copies = [kept[j] for j in np.flatnonzero(duplicate).tolist()]
+            self._enqueue(now, again, index[duplicate], copies)
 
-    def _arrival(self, link: int, arrival: float) -> float:
-        if self.params.preserve_order:
-            arrival = max(arrival, self._last_arrival[link])
-            self._last_arrival[link] = arrival
-        return arrival
-
-    def _push(self, arrival: float, link: int, sent: float, payload: Any) -> None:
-        heapq.heappush(self._queue, (arrival, self._seq, link, sent, payload))
-        self._seq += 1
+    def _enqueue(self, sent: float, arrival: np.ndarray, index: np.ndarray, payloads) -> None:
+        """Queue one copy of ``payloads[j]`` on link ``index[j]`` arriving at ``arrival[j]``."""
+        queue, seq, push = self._queue, self._seq, heapq.heappush
+        last = self._last_arrival if self.params.preserve_order else None
+        for t, i, payload in zip(arrival.tolist(), index.tolist(), payloads, strict=True):
+            if last is not None:  # never before the link's previous arrival
+                if t < last[i]:
+                    t = last[i]
+                last[i] = t
+            push(queue, (t, seq, i, sent, payload))
+            seq += 1
+        self._seq = seq
 
     def deliver(self, now: float) -> list[tuple[int, Any]]:
         """``(link, payload)`` of the copies arrived by ``now`` [s], in arrival order."""

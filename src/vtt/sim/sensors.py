@@ -77,6 +77,9 @@ class LoadCellParams:
 class LoadCellReading(NamedTuple):
     """What the HX711s hold at one instant, one entry per member.
 
+    The arrays are the register's own, replaced (never written in place) at the next
+    conversion: a reading stays valid after later updates.
+
     Attributes:
         counts: Last conversion [raw counts], int64; 0 before the first one.
         time: When that conversion completed [s]; NaN before the first one.
@@ -120,22 +123,32 @@ class LoadCell:
         """Advance to ``now`` [s] with the true member forces [N] (positive compression)."""
         due = self.next_sample_time <= now
         if due.any():
+            # Every member is converted and the members not due keep their register: fewer
+            # operations on a dozen members than picking the due ones out first.
             period = self.params.period
             # Only the latest conversion survives when several fell due since the last call.
-            missed = np.floor((now - self.next_sample_time[due]) / period)
-            self._time[due] = self.next_sample_time[due] + missed * period
-            self.next_sample_time[due] = self._time[due] + period
-            self._counts[due] = self.raw_counts(np.asarray(force, dtype=float)[due], due)
-        return LoadCellReading(self._counts.copy(), self._time.copy(), due)
+            missed = np.floor((now - self.next_sample_time) / period)
+            latest = self.next_sample_time + missed * period
+            self._time = np.where(due, latest, self._time)
+            self.next_sample_time = np.where(due, latest + period, self.next_sample_time)
+            self._counts = np.where(
+                due, self.raw_counts(np.asarray(force, dtype=float)), self._counts
+            )
+        return LoadCellReading(self._counts, self._time, due)
 
     def raw_counts(
         self, force: np.ndarray, members: np.ndarray | slice = slice(None)
     ) -> np.ndarray:
         """One conversion of ``force`` [N] for ``members``: noisy, quantised, saturated."""
         p = self.params
-        noise = p.noise_std * self._rng.standard_normal(np.shape(force))
-        analog = self.offset[members] + p.scale * (force + noise)
-        return np.clip(np.floor(analog), HX711_MIN, HX711_MAX).astype(np.int64)
+        analog = p.noise_std * self._rng.standard_normal(np.shape(force))
+        analog += force
+        analog *= p.scale
+        analog += self.offset[members]
+        np.floor(analog, out=analog)
+        np.minimum(analog, HX711_MAX, out=analog)
+        np.maximum(analog, HX711_MIN, out=analog)
+        return analog.astype(np.int64)
 
 
 @dataclass(frozen=True)

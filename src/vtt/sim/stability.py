@@ -138,21 +138,31 @@ class DivergenceMonitor:
 
     def check(self, data: mujoco.MjData) -> None:
         """Raise if the run has diverged or MuJoCo has warned since the last check."""
-        counts = self._warning_counts(data)
+        counts = data.warning.number
+        if (counts > self._warnings).any():
+            self._raise_warning(data, counts.copy())
+        # Cheap sums first: each is finite only if every term is, and the sum of all the
+        # squared speeds bounds each body's. The detailed look runs only when they fail.
+        qvel = data.qvel
+        speed2 = float(qvel @ qvel)
+        health = speed2 + float(data.qpos @ data.qpos) + float(data.act @ data.act)
+        if math.isfinite(health) and speed2 <= self._max_speed**2:
+            self._last_good_time = float(data.time)
+            return
+        self._check_state(data)
+
+    def _raise_warning(self, data: mujoco.MjData, counts: np.ndarray) -> None:
         new = np.flatnonzero(counts > self._warnings)
         self._warnings = counts
-        if len(new):
-            names = [mujoco.mjtWarning(int(i)).name for i in new]
-            kind = (
-                DivergenceError
-                if any(n in _DIVERGENCE_WARNINGS for n in names)
-                else SimulationError
-            )
-            raise kind(
-                f"MuJoCo warned {names} after t = {self._last_good_time:.4f} s "
-                f"(last warning info {data.warning.lastinfo[new].tolist()}); "
-                "reduce the timestep or check the scene"
-            )
+        names = [mujoco.mjtWarning(int(i)).name for i in new]
+        kind = DivergenceError if any(n in _DIVERGENCE_WARNINGS for n in names) else SimulationError
+        raise kind(
+            f"MuJoCo warned {names} after t = {self._last_good_time:.4f} s "
+            f"(last warning info {data.warning.lastinfo[new].tolist()}); "
+            "reduce the timestep or check the scene"
+        )
+
+    def _check_state(self, data: mujoco.MjData) -> None:
         qvel = np.append(data.qvel, 0.0)  # index -1 reads this zero
         velocities = qvel[self._dofs]
         speeds = np.sqrt(np.sum(velocities**2, axis=1)) if len(velocities) else np.zeros(0)
