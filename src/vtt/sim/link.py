@@ -2,8 +2,8 @@ r"""An ESP-NOW-like radio link: latency, jitter, loss (with bursts), duplication
 
 One link of a :class:`RadioLinks` bank is one direction between the master ESP32
 and one member module (so a truss of M members has 2 M links in two banks; the links
-of a bank draw independent numbers from the bank's generator). Messages are opaque payloads; the link only decides when, and
-whether, each one arrives.
+of a bank draw independent numbers from the bank's generator). Messages are opaque
+payloads; the link only decides when, and whether, each one arrives.
 
 Latency of a message of ``n`` payload bytes:
 
