@@ -19,7 +19,7 @@ import timeit
 import numpy as np
 
 from vtt.sim.actuator import SpiralZipperParams, extension_rate
-from vtt.sim.link import LinkParams, RadioLink
+from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
 
 
@@ -54,13 +54,14 @@ def main() -> None:
     length, lo, hi = rng.uniform(0.6, 2.4, m), np.full(m, 0.6), np.full(m, 2.4)
     cell = LoadCell(LoadCellParams(), m, np.random.default_rng(1))
     counter = ToothCounter(ToothCounterParams(), length, np.random.default_rng(2))
-    link = RadioLink(LinkParams(), np.random.default_rng(3))
+    links = RadioLinks(LinkParams(), m, np.random.default_rng(3))
+    states = [(i, 0.0, 0.0) for i in range(m)]
     clock = itertools.count(0.0, 1e-3)  # simulated time [s], one step per call
 
-    def link_message():
+    def link_messages():
         now = next(clock)
-        link.send(now, b"", 40)
-        link.deliver(now)
+        links.send(now, states, 40)
+        links.deliver(now + 0.01)
 
     rows = {
         "extension_rate (vectorised)": per_call(
@@ -71,7 +72,7 @@ def main() -> None:
         ),
         "LoadCell.update": per_call(lambda: cell.update(next(clock), force)),
         "ToothCounter.count": per_call(lambda: counter.count(length)),
-        "RadioLink send+deliver (1 msg)": per_call(link_message),
+        f"RadioLinks send+deliver ({m} msgs)": per_call(link_messages),
     }
     ratio = rows["extension_rate (Python loop)"] / rows["extension_rate (vectorised)"]
     if args.json:
