@@ -40,7 +40,7 @@ from typing import Any, Protocol
 
 from vtt.errors import VttError
 from vtt.sim.backend import SimParams
-from vtt.sim.scene import MEMBER_FRICTIONLOSS
+from vtt.sim.scene import MEMBER_FRICTIONLOSS, TIMESTEP
 
 #: Experiment name -> module, imported only when needed so that a missing module
 #: leaves the others runnable.
@@ -198,15 +198,22 @@ class TwinParams(SimParams):
     Attributes:
         member_frictionloss: Friction loss of every member [N] (the spherical
             joints' friction stand-in, ``Scene.member_frictionloss``).
+        timestep: Physics timestep of every scene [s] (``Scene.timestep``); not
+            fitted: ``benchmarks/timestep_convergence.py`` compares the experiments'
+            numbers at several steps.
     """
 
     member_frictionloss: float = MEMBER_FRICTIONLOSS
+    timestep: float = TIMESTEP
 
 
 def scene_options(sim: SimParams) -> dict[str, Any]:
     """The :class:`~vtt.sim.scene.Scene` keyword arguments that ``sim`` sets:
     build every experiment's scene as ``Scene(..., **scene_options(sim))``."""
-    return {"member_frictionloss": getattr(sim, "member_frictionloss", MEMBER_FRICTIONLOSS)}
+    return {
+        "member_frictionloss": getattr(sim, "member_frictionloss", MEMBER_FRICTIONLOSS),
+        "timestep": getattr(sim, "timestep", TIMESTEP),
+    }
 
 
 def params_with(values: Mapping[str, float], base: SimParams | None = None) -> TwinParams:
@@ -234,7 +241,11 @@ def params_with(values: Mapping[str, float], base: SimParams | None = None) -> T
             raise TypeError(f"unexpected parameters {sorted(groups[''])}")
         if frictionloss is None:
             frictionloss = scene_options(base)["member_frictionloss"]
-        return TwinParams(**{**top, "plant": plant}, member_frictionloss=frictionloss)
+        return TwinParams(
+            **{**top, "plant": plant},
+            member_frictionloss=frictionloss,
+            timestep=scene_options(base)["timestep"],
+        )
     except TypeError as exc:
         raise ExperimentError(f"bad calibration parameters {dict(values)}: {exc}") from exc
 
@@ -274,7 +285,8 @@ def params_to_json(sim: SimParams) -> dict[str, Any]:
         return obj
 
     data = given(sim)
-    data.setdefault("member_frictionloss", scene_options(sim)["member_frictionloss"])
+    for name, value in scene_options(sim).items():
+        data.setdefault(name, value)
     return data
 
 
