@@ -63,7 +63,7 @@ def main() -> None:
     base = calibrated_params()
     table: dict[str, dict[str, list]] = {}
     walls = {}
-    for step in steps:
+    for column, step in enumerate(steps):
         with tempfile.TemporaryDirectory() as out:
             t0 = time.perf_counter()
             results = run_trials(specs, replace(base, timestep=step), Path(out), args.jobs)
@@ -72,9 +72,9 @@ def main() -> None:
             row = table.setdefault(f"{r.spec.experiment}:{r.spec.name}", {})
             values = {k: r.metrics.get(k) for k in METRICS if k in r.metrics}
             if r.failure:
-                values["failure"] = r.failure
+                values["failure"] = r.failure  # a failure, or a note on a success
             for key, value in values.items():
-                row.setdefault(key, []).append(value)
+                row.setdefault(key, [None] * len(steps))[column] = value
     if args.json:
         print(json.dumps({"steps": steps, "wall_s": walls, "trials": table}, indent=1))
         return
