@@ -380,7 +380,12 @@ def run_trials(
     # Spawn: the same behaviour on every platform, and no forked MuJoCo state.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(jobs, len(specs)), mp_context=context) as pool:
-        futures = {pool.submit(run_one, spec, sim, out_dir): i for i, spec in enumerate(specs)}
+        # Submitted from the end: the registry lists the long experiments (the grasp and
+        # the transfer, minutes of simulated time) last, so the short bench trials fill
+        # the tail instead of one worker finishing a long trial alone.
+        futures = {
+            pool.submit(run_one, specs[i], sim, out_dir): i for i in reversed(range(len(specs)))
+        }
         for future in as_completed(futures):
             i = futures[future]
             try:
