@@ -184,6 +184,7 @@ class RadioLinks:
         self._last_send = np.full(self.n, -math.inf)
         self._last_arrival = [-math.inf] * self.n  # per link, for preserve_order
         self._in_burst = np.zeros(self.n, dtype=bool)
+        self._bursting = False  # any link in a burst
         self._sent = np.zeros(self.n, dtype=np.int64)
         self._lost = np.zeros(self.n, dtype=np.int64)
         self._duplicated = np.zeros(self.n, dtype=np.int64)
@@ -217,30 +218,37 @@ class RadioLinks:
             )
         if index.size == 0:
             return
-        if (self._last_send[index] > now).any():
+        every = links is None  # whole-array operations, cheaper than indexing
+        last_send = self._last_send if every else self._last_send[index]
+        if last_send.max() > now:
             raise SimulationParameterError(
-                f"send time {now} is before a previous send ({self._last_send[index].max()}); "
+                f"send time {now} is before a previous send ({last_send.max()}); "
                 "time must not go backwards"
             )
-        self._last_send[index] = now
-        self._sent[index] += 1
+        if every:
+            self._last_send.fill(now)
+            self._sent += 1
+        else:
+            self._last_send[index] = now
+            self._sent[index] += 1
         rng = self._rng
         k = index.size
         lost = rng.random(k) < p.loss_probability
-        if p.burst_start_probability > 0.0 or self._in_burst.any():
+        if p.burst_start_probability > 0.0 or self._bursting:
             # Gilbert-Elliott: each link's burst state changes once per message.
             draw = rng.random(k)
             was = self._in_burst[index]
             burst = np.where(was, draw >= 1.0 / p.burst_mean_length,
                              draw < p.burst_start_probability)  # fmt: skip
             self._in_burst[index] = burst
+            self._bursting = bool(self._in_burst.any())
             lost |= burst
         arrival = now + p.fixed_latency(size_bytes) + rng.exponential(p.jitter_mean, k)
         duplicate = (
             rng.random(k) < p.duplicate_probability if p.duplicate_probability > 0.0 else None
         )
         kept = payloads
-        if lost.any():
+        if np.count_nonzero(lost):
             np.add.at(self._lost, index[lost], 1)
             keep = ~lost
             arrival, index = arrival[keep], index[keep]
