@@ -2,9 +2,9 @@
 
 Per physics step [us] of the tetrahedron (free apex) and of the double-tetrahedron
 grasp of the 931 g cube (paper, Fig. 7a-b), stepped ``mj_step(m, d, nstep)`` in one
-call, one call per step, and in calls of 10 steps (one 100 Hz control tick) each
-followed by the divergence monitor's check, measured side by side in one run. At
-the default 1 ms timestep, 1000 steps are one simulated second.
+call, one call per step, and in calls of one 10 ms module period each followed by the
+divergence monitor's check, measured side by side in one run. At the default 2.5 ms
+timestep, 400 steps are one simulated second.
 
     python benchmarks/bench_sim_step.py [--nstep 1000] [--json]
 """
@@ -22,6 +22,7 @@ from vtt.sim import mjcf
 from vtt.sim.scene import Scene, wooden_cube
 from vtt.sim.stability import DivergenceMonitor
 from vtt.truss import library
+from vttmod.member_loop import LOOP_PERIOD_S
 
 
 def scenes() -> dict[str, Scene]:
@@ -58,15 +59,17 @@ def main() -> None:
             for _ in range(n):
                 mujoco.mj_step(model, data)
 
-        def checked(model=model, data=data, monitor=monitor):
-            for _ in range(n // 10):
-                mujoco.mj_step(model, data, 10)
+        period = round(LOOP_PERIOD_S / model.opt.timestep)  # steps per module period
+
+        def checked(model=model, data=data, monitor=monitor, period=period):
+            for _ in range(n // period):
+                mujoco.mj_step(model, data, period)
                 monitor.check(data)
 
         def settled(fn, model=model, data=data, scene=scene):
             # Same start for every variant: 2 s after the reset the scene has settled.
             mjcf.reset(model, data, scene)
-            mujoco.mj_step(model, data, 2000)
+            mujoco.mj_step(model, data, round(2.0 / model.opt.timestep))
             return fn
 
         def batch(model=model, data=data):
@@ -77,7 +80,7 @@ def main() -> None:
             "nv": int(model.nv),
             "batched_us": 1e6 * batched,
             "looped_us": 1e6 * per_step(settled(looped), n),
-            "tick_checked_us": 1e6 * per_step(settled(checked), 10 * (n // 10)),
+            "tick_checked_us": 1e6 * per_step(settled(checked), period * (n // period)),
             "realtime_factor": model.opt.timestep / batched,
         }
     if args.json:
