@@ -2,9 +2,10 @@
 
 For each scene: the `paper` controller (50 Hz) holding its nodes, the simulated
 modules (100 Hz, the firmware's state machine), sensors, actuators and radio
-link, against `mj_step` alone on the same model for the same simulated time
-(the floor). Prints a table; `--json` prints
-`{SCENE: {"realtime_factor": x, "bare_physics_realtime_factor": y, ...}}`.
+link; the same run with the controller's commands replayed (the twin alone); and
+`mj_step` alone on the same model for the same simulated time (the floor). Prints a
+table; `--json` prints `{SCENE: {"realtime_factor": x, "bare_physics_realtime_factor":
+y, "twin_realtime_factor": z, ...}}`.
 
     python benchmarks/sim_speed.py [--json] [--seconds 10]
 """
@@ -57,12 +58,39 @@ def _top(truss):
     return max(free, key=lambda n: truss.node(n).position[2])
 
 
+class Recorded:
+    """Wraps a controller and keeps every command it gives."""
+
+    def __init__(self, controller) -> None:
+        self.controller = controller
+        self.commands: list = []
+
+    def step(self, observation, reference, dt):
+        command = self.controller.step(observation, reference, dt)
+        self.commands.append(command)
+        return command
+
+
+class Replay:
+    """Gives back recorded commands tick by tick: the twin's own cost, no control law."""
+
+    def __init__(self, commands: list) -> None:
+        self._commands = iter(commands)
+
+    def step(self, observation, reference, dt):
+        return next(self._commands)
+
+
 def measure(scene, nodes, reference, seconds: float) -> dict[str, float]:
-    backend = SimBackend(scene, seed=0)
-    controller = make_controller("paper", scene.truss, ControllerConfig(tuple(nodes)))
+    controller = Recorded(make_controller("paper", scene.truss, ControllerConfig(tuple(nodes))))
     start = time.perf_counter()
-    run(controller, backend, reference, seconds, CONTROL_PERIOD)
+    run(controller, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
     loop = time.perf_counter() - start
+    # The same run again (same seed, same commands) with the control law replaced by
+    # its recorded output: what the twin itself costs.
+    start = time.perf_counter()
+    run(Replay(controller.commands), SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
+    twin = time.perf_counter() - start
     model = build_model(scene)
     data = mujoco.MjData(model)
     reset(model, data, scene)
@@ -72,9 +100,11 @@ def measure(scene, nodes, reference, seconds: float) -> dict[str, float]:
     bare = time.perf_counter() - start
     return {
         "realtime_factor": seconds / loop,
+        "twin_realtime_factor": seconds / twin,
         "bare_physics_realtime_factor": seconds / bare,
         "loop_s_per_sim_s": loop / seconds,
         "physics_share": bare / loop,
+        "controller_share": (loop - twin) / loop,
     }
 
 
@@ -87,13 +117,20 @@ def main() -> None:
     if args.json:
         print(json.dumps(results, indent=2))
         return
-    print(f"{'scene':<26} {'closed loop ×RT':>16} {'bare physics ×RT':>17} {'physics share':>14}")
-    for name, r in results.items():
-        print(f"{name:<26} {r['realtime_factor']:16.1f} {r['bare_physics_realtime_factor']:17.1f} "
-              f"{r['physics_share']:14.0%}")  # fmt: skip
     print(
-        "physics share: bare stepping time / closed-loop time (the rest is Python: "
-        "controller, modules, sensors, link)."
+        f"{'scene':<26} {'closed loop ×RT':>16} {'twin only ×RT':>14} {'bare physics ×RT':>17} "
+        f"{'physics':>8} {'controller':>11}"
+    )
+    for name, r in results.items():
+        print(
+            f"{name:<26} {r['realtime_factor']:16.1f} {r['twin_realtime_factor']:14.1f} "
+            f"{r['bare_physics_realtime_factor']:17.1f} {r['physics_share']:8.0%} "
+            f"{r['controller_share']:11.0%}"
+        )
+    print(
+        "twin only: the same run with the controller's recorded commands replayed (modules, "
+        "sensors, actuators, link, physics);\nphysics, controller: shares of the closed loop's "
+        "time (the rest is the twin's Python: modules, sensors, actuators, link, recording)."
     )
 
 
