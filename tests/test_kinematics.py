@@ -200,3 +200,56 @@ def test_a_warm_start_at_the_least_squares_pose_returns_at_once():
         J = rigidity_matrix(truss, first.positions)[:, truss.free_dofs]
         r = lengths_from_positions(truss, first.positions) - lengths
         assert np.abs(J.T @ r).max() < 1e-12
+
+
+@pytest.mark.parametrize(
+    "name", ["tetrahedron", "double_tetrahedron", "octahedron", "tower", "pyramid", "tent"]
+)
+def test_a_warm_start_with_a_step_tolerance_lands_on_the_exact_pose_in_a_few_steps(name):
+    # A controller's case: the pose moves up to a millimetre between ticks and the lengths
+    # come from a tooth count. Stopping after a step below 1e-7 m must still give the pose
+    # that iterating to round-off gives: Gauss-Newton's error after a step s is ~s²/l.
+    # Over-constrained trusses (pyramid, tent) have no pose that meets the counted lengths;
+    # their least-squares pose is flat to round-off, so both must be least-squares poses
+    # (a vanishing gradient Jᵀr) and agree to that flatness.
+    from vtt.truss.library import configuration
+
+    truss = configuration(name)
+    determinate = name not in ("pyramid", "tent")
+    rng = np.random.default_rng(6)
+    pose = truss.positions
+    for _ in range(30):
+        moved = moved_free_nodes(truss.with_positions(pose), rng, 5e-4)
+        lengths = np.round(lengths_from_positions(truss, moved) / 1.675e-4) * 1.675e-4
+        exact = forward_kinematics(truss, lengths, guess=pose)
+        early = forward_kinematics(truss, lengths, guess=pose, step_tolerance=1e-7)
+        assert early.iterations <= 3
+        J = rigidity_matrix(truss, early.positions)[:, truss.free_dofs]
+        r = lengths_from_positions(truss, early.positions) - lengths
+        assert np.abs(J.T @ r).max() < 1e-10
+        atol = 1e-12 if determinate else 1e-9
+        np.testing.assert_allclose(early.positions, exact.positions, rtol=0, atol=atol)
+        pose = exact.positions
+
+
+def test_a_nearly_flat_tripod_is_a_mechanism_even_where_cholesky_succeeds():
+    # The free node sits 1e-7 m above the plane of its three supports: the Gram matrix
+    # has an eigenvalue ~1e-14 of the largest, a mechanism at PIVOT_RTOL = 1e-12. Its
+    # Cholesky factorisation succeeds; the condition bound must send it to the eigenvalues.
+    nodes = [
+        Node("a", (0.0, 0.0, 0.0), fixed=PINNED),
+        Node("b", (1.0, 0.0, 0.0), fixed=PINNED),
+        Node("c", (0.0, 1.0, 0.0), fixed=PINNED),
+        Node("d", (0.3, 0.3, 1e-7)),
+    ]
+    members = [Member(f"m{n}", (n, "d")) for n in "abc"]
+    truss = Truss(nodes, members, name="flat")
+    J = rigidity_matrix(truss)[:, truss.free_dofs]
+    np.linalg.cholesky(J.T @ J)  # succeeds
+    with pytest.raises(MechanismError, match="1 mechanism mode"):
+        forward_kinematics(truss, lengths_from_positions(truss))
+    P = np.array(truss.positions)
+    P[3, 2] = 0.2  # a proper tripod
+    raised = truss.with_positions(P)
+    result = forward_kinematics(raised, lengths_from_positions(raised))
+    assert result.residual < 1e-12

@@ -304,3 +304,49 @@ def test_mechanism_that_the_load_does_not_excite_is_solved_and_counted():
 def test_solve_statics_rejects_an_unknown_weighting():
     with pytest.raises(TrussError, match=r"weighting must be one of \['equal', 'stiffness'\]"):
         solve_statics(symmetric_tetrahedron(), weighting="energy")
+
+
+def test_pseudo_inverse_equals_numpys_for_full_rank_rank_deficient_and_ill_conditioned_matrices():
+    from vtt.truss.statics import pseudo_inverse
+
+    rng = np.random.default_rng(7)
+    for rows, columns in ((3, 3), (3, 4), (6, 6), (6, 8), (3, 2), (6, 4)):
+        # smallest singular value 1e-3: cond(B Bᵀ) = 1e6, past GRAM_CONDITION_LIMIT
+        for smallest in (1.0, 1e-1, 1e-2, 1e-3, 0.0):
+            U, _ = np.linalg.qr(rng.normal(size=(rows, rows)))
+            V, _ = np.linalg.qr(rng.normal(size=(columns, columns)))
+            sigma = np.ones(min(rows, columns))
+            sigma[-1] = smallest
+            B = (U[:, : sigma.size] * sigma) @ V[:, : sigma.size].T
+            expected = np.linalg.pinv(B)
+            scale = np.abs(expected).max()
+            np.testing.assert_allclose(pseudo_inverse(B), expected, rtol=0, atol=1e-11 * scale)
+
+
+@pytest.mark.parametrize(
+    "name, nodes",
+    [("double_tetrahedron", ("n3", "n7")), ("octahedron", ("g0", "g1")), ("pyramid", ("n4",))],
+)
+def test_node_statics_at_controlled_nodes_equal_eq4_and_the_minimum_norm_eq5(name, nodes):
+    from vtt.truss.library import configuration
+    from vtt.truss.statics import NodeStatics, member_directions_at
+
+    truss = configuration(name)
+    rng = np.random.default_rng(8)
+    ks = [truss.node_index(n) for n in nodes]
+    for _ in range(5):
+        P = truss.positions + np.where(truss.fixed, 0.0, rng.normal(0, 0.02, truss.positions.shape))
+        statics = NodeStatics(truss, ks, P)
+        lam = rng.normal(0, 50, truss.num_members)
+        W = weight_vector(truss).reshape(-1, 3)[ks]
+        expected = node_forces(truss, lam, positions=P).reshape(-1, 3)[ks]  # eq. (4), all members
+        got = statics.node_forces(lam[statics.members], W)
+        np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11)
+        # eq. (5): the least-squares solution of least norm, from an SVD-based solver
+        B = np.zeros((3 * len(ks), statics.members.size))
+        for row, k in enumerate(ks):
+            at, JkT = member_directions_at(truss, k, P)
+            B[3 * row : 3 * row + 3, np.searchsorted(statics.members, at)] = JkT
+        F = rng.normal(0, 30, (len(ks), 3))
+        expected = np.linalg.lstsq(B, (F - W).reshape(-1), rcond=None)[0]
+        np.testing.assert_allclose(statics.member_forces(F, W), expected, rtol=0, atol=1e-10)

@@ -3,10 +3,11 @@
 import numpy as np
 
 from vtt.truss.kinematics import (
-    _solve_eigen,
+    PIVOT_RTOL,
     forward_kinematics,
     lengths_from_positions,
     rigidity_matrix,
+    solve_gram,
 )
 from vtt.truss.library import configuration
 from vtt.truss.statics import (
@@ -52,15 +53,29 @@ def test_stacked_eq5_for_different_node_sets_of_one_truss_uses_each_sets_own_mem
             assert np.allclose(JkT @ lam, F[row] - W[row], atol=1e-9)
 
 
-def test_a_shifted_solve_from_one_eigen_decomposition_equals_a_direct_solve():
+def test_a_small_gram_solve_by_cholesky_equals_a_direct_solve_and_counts_the_nullity():
     rng = np.random.default_rng(2)
     A = rng.normal(size=(20, 12))
-    G = A.T @ A
     b = rng.normal(size=12)
-    eigen = np.linalg.eigh(G)
     for shift in (0.0, 1e-6, 0.3, 1e4):
-        y = _solve_eigen(*eigen, shift, b).y
-        assert np.allclose(y, np.linalg.solve(G + shift * np.eye(12), b), rtol=1e-9, atol=1e-14)
+        G = A.T @ A + shift * np.eye(12)
+        solution = solve_gram(G, b)
+        assert solution.deficiency == 0
+        assert np.allclose(solution.y, np.linalg.solve(G, b), rtol=1e-9, atol=1e-14)
+    # Singular, and nearly so: eigenvalues 1e-14 and 9e-12 of the largest, below and above
+    # PIVOT_RTOL. Cholesky may succeed on all of them, so the eigenvalues must decide.
+    U, _, Vt = np.linalg.svd(A, full_matrices=False)
+    for tail, nullity in (((0.0, 0.0), 2), ((1e-3, 1e-7), 1), ((1e-3, 3e-6), 0)):
+        sigma = np.concatenate([np.ones(10), tail])
+        G = ((U * sigma) @ Vt).T @ ((U * sigma) @ Vt)
+        eigenvalues = np.linalg.eigvalsh(G)
+        assert np.count_nonzero(eigenvalues <= PIVOT_RTOL * eigenvalues[-1]) == nullity
+        solution = solve_gram(G, b)
+        assert solution.deficiency == nullity
+        if nullity:
+            assert solution.y is None
+        else:
+            assert np.allclose(solution.y, np.linalg.solve(G, b), rtol=1e-3)
 
 
 def test_forward_kinematics_from_a_poor_start_still_finds_the_pose():

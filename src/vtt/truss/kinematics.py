@@ -15,6 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from scipy.linalg.lapack import dpotrf, dpotrs, dtrtri
 
 from vtt.errors import MechanismError, TrussError, UnreachableLengthsError
 from vtt.truss.model import Truss
@@ -43,7 +44,7 @@ FK_TOLERANCE = 1e-3
 #: Up to this many free coordinates the Gram systems are solved densely: for a
 #: robot-sized truss (tens of coordinates, solved at every control tick) the
 #: fixed cost of scipy.sparse is far above the arithmetic, and a dense
-#: eigen-decomposition is both faster and an exact rank test.
+#: factorisation is both faster and an exact rank test.
 DENSE_LIMIT = 120
 
 
@@ -106,7 +107,7 @@ def _member_geometry(truss: Truss, P: np.ndarray) -> tuple[np.ndarray, np.ndarra
 
 def _unit_vectors_of(truss: Truss, d: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     """:func:`unit_vectors` from the member vectors and lengths of :func:`_member_geometry`."""
-    if (lengths < 1e-12).any():
+    if lengths.size and lengths.min() < 1e-12:
         i = int(np.argmin(lengths))
         raise TrussError(
             f"member '{truss.member_names[i]}' has zero length at these positions; "
@@ -183,22 +184,51 @@ def cached_for_truss(truss: Truss, what: str, compute: Callable[[], Any]) -> Any
     return value
 
 
-def _free_rigidity_pattern(truss: Truss, free: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Where the free-coordinate columns of J are: (rows, columns, unit, sign).
+class _FreeCoordinates(NamedTuple):
+    """What forward kinematics needs of a truss's topology and supports (once per truss).
 
-    The non-zeros of ``J[:, free]`` at (``rows``, ``columns``) are ``sign`` (±1)
-    times the flattened unit vectors at ``unit``. The truss is immutable, so
-    this is computed once per truss.
+    The member vectors ``p_a − p_b``, stacked (3M,), are ``K x + c0`` for the free
+    coordinates ``x = P.ravel()[index]``: ``K`` (3M × n, entries ±1, dense up to
+    :data:`DENSE_LIMIT` coordinates, else CSR) takes the free coordinates' part and
+    ``c0`` is the fixed coordinates' (exactly the same sums, as ±1 and 0 add exactly).
+    For the dense case, ``J_freeᵀ`` (n × M) is ``sign * u.ravel()[unit]``: each
+    entry is its member's unit vector along its row's axis, signed, or zero.
     """
 
-    def compute() -> tuple[np.ndarray, ...]:
-        cols = _rigidity_columns(truss).ravel()
-        entries = np.flatnonzero(free[cols])
-        rows, within = np.divmod(entries, 6)
-        sign = np.where(within < 3, 1.0, -1.0)  # node a's columns hold u, node b's −u
-        return rows, (np.cumsum(free) - 1)[cols[entries]], 3 * rows + within % 3, sign
+    index: np.ndarray
+    K: np.ndarray | sp.csr_matrix
+    c0: np.ndarray
+    template: np.ndarray  # the truss's positions, where the fixed coordinates come from
+    unit: np.ndarray | None
+    sign: np.ndarray | None
 
-    return cached_for_truss(truss, "free rigidity pattern", compute)
+
+def _free_coordinates(truss: Truss) -> _FreeCoordinates:
+    def compute() -> _FreeCoordinates:
+        free = truss.free_dofs
+        index = np.flatnonzero(free)
+        n, M = index.size, truss.num_members
+        columns = _rigidity_columns(truss)  # (M, 6): node a's x, y, z, node b's
+        rows = np.hstack([3 * np.arange(M)[:, None] + np.arange(3)] * 2)
+        values = np.hstack([np.ones((M, 3)), -np.ones((M, 3))])
+        shape = (3 * M, 3 * truss.num_nodes)
+        D = sp.csr_matrix((values.ravel(), (rows.ravel(), columns.ravel())), shape)  # P ↦ p_a − p_b
+        fixed_only = np.array(truss.positions, dtype=float).reshape(-1)
+        fixed_only[index] = 0.0
+        c0 = D @ fixed_only
+        K = D[:, index]
+        unit = sign = None
+        if n <= DENSE_LIMIT:
+            K = K.toarray()
+            axis = index % 3
+            # transposed (n, M), the layout of J_freeᵀ that the solves use
+            unit = (3 * np.arange(M)[None, :] + axis[:, None]).copy()
+            sign = K.reshape(M, 3, n)[:, axis, np.arange(n)].T.copy()
+        else:
+            K = K.tocsr()
+        return _FreeCoordinates(index, K, c0, truss.positions, unit, sign)
+
+    return cached_for_truss(truss, "free coordinates", compute)
 
 
 def length_rates(
@@ -293,22 +323,44 @@ def _conjugate_gradient(G: sp.csr_matrix, b: np.ndarray) -> np.ndarray | None:
     return y if converged else None
 
 
-def _solve_dense_gram(G: np.ndarray, b: np.ndarray) -> GramSolution:
-    """Small ``G y = b`` by symmetric eigen-decomposition: exact nullity, then the solve."""
-    eigenvalues, vectors = np.linalg.eigh(G)
-    return _solve_eigen(eigenvalues, vectors, 0.0, b)
+def cholesky_inverse_factor(G: np.ndarray, condition_limit: float) -> np.ndarray | None:
+    """``C⁻¹`` (lower triangular) of ``G = C Cᵀ``, when that shows ``cond G < condition_limit``.
 
-
-def _solve_eigen(
-    eigenvalues: np.ndarray, vectors: np.ndarray, shift: float, b: np.ndarray
-) -> GramSolution:
-    """``(G + shift I) y = b`` from the eigen-decomposition of ``G``: exact nullity, the solve.
-
-    The shifted matrix has the same eigenvectors and the eigenvalues moved by
-    ``shift`` [same units], so damped solves at one pose share one decomposition.
+    For a symmetric positive definite ``G``, ``λ_max ≤ tr G = ‖C‖²_F`` and
+    ``1/λ_min ≤ tr G⁻¹ = ‖C⁻¹‖²_F``, so ``‖C‖²_F ‖C⁻¹‖²_F`` bounds the condition
+    number from above. ``None`` when the factorisation fails or the bound is not
+    below ``condition_limit`` (singular, nearly so, or a bound too loose to tell).
+    LAPACK is called directly: for a 6×6 matrix the wrappers cost more than the work.
     """
-    if shift:
-        eigenvalues = eigenvalues + shift
+    C, info = dpotrf(G, lower=1)
+    if info:
+        return None
+    C_inv, info = dtrtri(C, lower=1)
+    if info or not float(np.vdot(C, C)) * float(np.vdot(C_inv, C_inv)) < condition_limit:
+        return None
+    return C_inv
+
+
+def _solve_dense_gram(G: np.ndarray, b: np.ndarray, prove_nonsingular: bool) -> GramSolution:
+    """Small ``G y = b``: by Cholesky where that shows ``G`` regular, else by eigenvalues.
+
+    A condition number below ``1/PIVOT_RTOL``, shown by
+    :func:`cholesky_inverse_factor`, means that no eigenvalue is below
+    :data:`PIVOT_RTOL` of the largest: the eigenvalue test's answer, at a fraction
+    of its cost. Only a matrix that fails the bound (singular, or nearly) is
+    decomposed, which gives the exact nullity. Without ``prove_nonsingular`` a
+    successful factorisation is taken as it is (as the sparse solve does).
+    """
+    if not prove_nonsingular:
+        C, info = dpotrf(G, lower=1)  # LAPACK directly: for 6×6 the wrappers cost more
+        y, info = dpotrs(C, b, lower=1) if info == 0 else (None, info)
+        if info == 0:
+            return GramSolution(y, 0)
+    else:
+        C_inv = cholesky_inverse_factor(G, 1.0 / PIVOT_RTOL)
+        if C_inv is not None:
+            return GramSolution(C_inv.T @ (C_inv @ b), 0)
+    eigenvalues, vectors = np.linalg.eigh(G)
     largest = float(eigenvalues[-1])
     if not math.isfinite(largest) or largest <= 0:
         return GramSolution(None, eigenvalues.size)
@@ -323,7 +375,9 @@ def solve_gram(
 ) -> GramSolution:
     """Solve ``G y = b`` for a sparse symmetric positive semi-definite ``G`` (``Aᵀ A``).
 
-    Up to :data:`DENSE_LIMIT` unknowns, a dense eigen-decomposition (exact nullity).
+    Up to :data:`DENSE_LIMIT` unknowns, dense: a Cholesky factorisation where it
+    shows ``G`` regular, else an eigen-decomposition (exact nullity), see
+    :func:`_solve_dense_gram`.
     Above, preconditioned conjugate gradients first: their cost grows about linearly
     with the size of a lattice. With ``prove_nonsingular``, a second solve with
     a fixed generic right-hand side, which only converges when ``G`` has no null
@@ -335,7 +389,8 @@ def solve_gram(
     if n == 0:
         return GramSolution(np.zeros(0), 0)
     if n <= DENSE_LIMIT:
-        return _solve_dense_gram(G.toarray() if sp.issparse(G) else np.asarray(G), b)
+        dense = G.toarray() if sp.issparse(G) else np.asarray(G)
+        return _solve_dense_gram(dense, b, prove_nonsingular)
     G = sp.csr_matrix(G)
     y = _conjugate_gradient(G, b)
     if y is not None and (
@@ -357,13 +412,15 @@ def _check_lengths(truss: Truss, lengths: np.ndarray) -> np.ndarray:
         raise TrussError(
             f"lengths must have shape ({truss.num_members},), one per member, got {L.shape}"
         )
-    bad = np.flatnonzero(~np.isfinite(L) | (L <= 0))
-    if bad.size:
-        i = int(bad[0])
-        raise TrussError(
-            f"length of member '{truss.member_names[i]}' must be a finite positive number "
-            f"of metres, got {L[i]!r}"
-        )
+    if L.size and not (L.min() > 0 and math.isfinite(float(np.add.reduce(L)))):
+        # a NaN, an infinity or a length <= 0 (or a sum of huge ones): find it
+        bad = np.flatnonzero(~np.isfinite(L) | (L <= 0))
+        if bad.size:
+            i = int(bad[0])
+            raise TrussError(
+                f"length of member '{truss.member_names[i]}' must be a finite positive number "
+                f"of metres, got {L[i]!r}"
+            )
     return L
 
 
@@ -373,12 +430,13 @@ def forward_kinematics(
     guess: np.ndarray | None = None,
     tolerance: float = FK_TOLERANCE,
     max_iterations: int = 100,
+    step_tolerance: float | None = None,
 ) -> ForwardKinematicsResult:
     """Node positions from member lengths, the supports holding their fixed coordinates.
 
     Inverts eq. (2) of the paper by damped Gauss–Newton (Levenberg–Marquardt) on
     the free coordinates, each step a solve with ``J_freeᵀ J_free + μ I`` (for a
-    small truss from one eigen-decomposition per pose, whatever the damping μ).
+    small truss a dense Cholesky factorisation, see :func:`solve_gram`).
     Warm-started from ``guess``, it converges to the solution on the same branch
     (a mirror image of a node through its neighbours is another solution that a
     start near the original does not reach).
@@ -390,6 +448,11 @@ def forward_kinematics(
             fixed coordinates of the supports are taken from the truss.
         tolerance: Largest accepted RMS length error [m].
         max_iterations: Largest number of linearised steps.
+        step_tolerance: Stop after a step that moves no coordinate by more than
+            this [m]. Default: 1e-13 of the mean length, where steps are round-off
+            (the pose to machine precision). Near the solution Gauss–Newton
+            converges quadratically, the step after one of size s being of order
+            s²/l: a step of 1e-7 m leaves an error of order 1e-14 m.
 
     Raises:
         MechanismError: ``J`` restricted to the free coordinates is rank-deficient
@@ -398,46 +461,42 @@ def forward_kinematics(
             ``tolerance`` (contradictory lengths, e.g. violating the triangle inequality).
     """
     L = _check_lengths(truss, lengths)
-    P = np.array(_positions(truss, guess), dtype=float)
-    fixed = truss.fixed
-    P[fixed] = truss.positions[fixed]
-    free = truss.free_dofs
-    n = int(free.sum())
+    free = _free_coordinates(truss)
+    x = _positions(truss, guess).reshape(-1)[free.index]  # the free coordinates, a copy
+    n, M = x.size, L.size
 
-    def rms(r: np.ndarray) -> float:
-        # sqrt(mean(r²)) by the same pairwise sum as np.mean, without its overhead
-        return math.sqrt(float(np.add.reduce(r * r)) / r.size) if r.size else 0.0
+    def geometry(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Member vectors (M, 3) and lengths (M,) [m] at free coordinates ``x``."""
+        d = (free.K @ x + free.c0).reshape(M, 3)
+        return d, np.sqrt(np.add.reduce(d * d, axis=1))  # np.linalg.norm(d, axis=1), same sums
 
-    d, member_lengths = _member_geometry(truss, P)
+    def rms(cost: float) -> float:
+        return math.sqrt(cost / M) if M else 0.0
+
+    d, member_lengths = geometry(x)
     r = member_lengths - L
     cost = float(r @ r)
-    if n == 0:
-        return _fk_result(truss, P, rms(r), 0, tolerance, L)
-    scale = float(np.add.reduce(L)) / L.size  # np.mean(L), same rounding
-    step_tol = 1e-13 * scale  # [m] steps below this change nothing in double precision
-    mu = 0.0  # damping, relative to the mean diagonal of the Gram matrix
     iterations = 0
-    dense = n <= DENSE_LIMIT
-    free_index = np.flatnonzero(free)
-    if dense:
-        rows, columns, unit, sign = _free_rigidity_pattern(truss, free)
-        # rigidity_matrix(truss, P)[:, free], its non-zeros rewritten at each pose;
-        # column-major like that selection, so that the products round alike
-        J = np.zeros((truss.num_members, n), order="F")
-    while iterations < max_iterations:
+    if n:
+        scale = float(np.add.reduce(L)) / L.size  # np.mean(L), same rounding
+        # [m] default: steps below this change nothing in double precision
+        step_tol = 1e-13 * scale if step_tolerance is None else float(step_tolerance)
+        converged = 1e-15 * scale  # [m] an RMS length error at round-off
+        mu = 0.0  # damping, relative to the mean diagonal of the Gram matrix
+        dense = free.unit is not None
+    while n and iterations < max_iterations:
         u = _unit_vectors_of(truss, d, member_lengths)
         if dense:
-            J[rows, columns] = u.reshape(-1)[unit] * sign  # ±1 scales exactly
-            G = J.T @ J
+            JT = u.reshape(-1)[free.unit]  # J_freeᵀ, its entries placed by the cached pattern
+            JT *= free.sign  # ±1 scales exactly
+            G = JT @ JT.T
+            g = JT @ r
         else:
-            J = _sparse_from_units(truss, u)[:, free]
+            J = _sparse_from_units(truss, u)[:, free.index]
             G = (J.T @ J).tocsr()
-        g = J.T @ r
-        converged = rms(r) <= 1e-15 * scale
-        # eigen-decomposition of a small G, shared by every (damped) solve at this pose
-        eigen = np.linalg.eigh(G) if dense and (iterations == 0 or not converged) else None
+            g = J.T @ r
         if iterations == 0:
-            solution = _solve_eigen(*eigen, 0.0, -g) if eigen is not None else solve_gram(G, -g)
+            solution = solve_gram(G, -g)
             if solution.deficiency:
                 raise MechanismError(
                     f"forward kinematics of '{truss.name}': the member lengths do not "
@@ -445,44 +504,42 @@ def forward_kinematics(
                     "mode(s) at the starting pose); check the supports and add members, or run "
                     "rigidity_analysis() to see the mechanisms"
                 )
-        if converged:
+        if rms(cost) <= converged:
             break
-        mean_diagonal = None  # of G, found only when a damped solve needs it
         accepted = False
         while not accepted and iterations < max_iterations and mu < 1e12:
             if iterations > 0 or mu > 0:
-                if mean_diagonal is None:
-                    mean_diagonal = float(G.diagonal().mean())
-                if eigen is not None:
-                    # G + mu * mean_diagonal * I: the same eigenvectors, shifted eigenvalues
-                    solution = _solve_eigen(*eigen, mu * mean_diagonal, -g)
-                else:
-                    damping = mean_diagonal * sp.identity(n, format="csr")
-                    solution = solve_gram(G + mu * damping, -g, prove_nonsingular=False)
+                damped = G
+                if mu:
+                    damping = mu * float(G.diagonal().mean())
+                    damped = G + damping * (np.eye(n) if dense else sp.identity(n, format="csr"))
+                solution = solve_gram(damped, -g, prove_nonsingular=False)
             iterations += 1
             if solution.y is None:
                 mu = max(1e-6, 10 * mu)  # singular away from the start: damp
                 continue
             step = solution.y
-            P_new = P.copy()
-            P_new.reshape(-1)[free_index] += step
-            d_new, member_lengths_new = _member_geometry(truss, P_new)
+            step_size = float(np.abs(step).max())
+            x_new = x + step
+            d_new, member_lengths_new = geometry(x_new)
             r_new = member_lengths_new - L
             cost_new = float(r_new @ r_new)
             if cost_new < cost:
                 accepted = True
-                P, r, cost, d, member_lengths = P_new, r_new, cost_new, d_new, member_lengths_new
+                x, r, cost, d, member_lengths = x_new, r_new, cost_new, d_new, member_lengths_new
                 mu = 0.0 if mu <= 1e-6 else mu / 10  # back to pure Gauss-Newton near the root
-            elif mu == 0.0 and float(np.abs(step).max()) < step_tol:
+            elif mu == 0.0 and step_size < step_tol:
                 # At the least-squares minimum of lengths no pose meets exactly (measured
                 # lengths of members between supports, an over-constrained truss): the
                 # Gauss-Newton step is round-off, and damping it further cannot help.
                 break
             else:
                 mu = max(1e-6, 10 * mu)
-        if not accepted or float(np.abs(step).max()) < step_tol:
+        if not accepted or step_size < step_tol:
             break
-    return _fk_result(truss, P, rms(r), iterations, tolerance, L)
+    P = np.array(free.template)
+    P.reshape(-1)[free.index] = x
+    return _fk_result(truss, P, rms(cost), iterations, tolerance, L)
 
 
 def _fk_result(

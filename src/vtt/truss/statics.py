@@ -20,6 +20,7 @@ from vtt.errors import MechanismError, TrussError
 from vtt.truss.kinematics import (
     _positions,
     cached_for_truss,
+    cholesky_inverse_factor,
     solve_gram,
     sparse_rigidity_matrix,
     unit_vectors,
@@ -34,6 +35,13 @@ from vtt.truss.rigidity import members_between_supports
 BALANCE_RTOL = 1e-8
 
 WEIGHTINGS = ("equal", "stiffness")
+
+#: Eq. (5) is solved through ``B Bᵀ`` (see :func:`pseudo_inverse`) when its
+#: condition number is shown to be below this. That loses about cond × 1e-16 of
+#: relative accuracy, here below 1e-11: the pseudo-inverse's answer to round-off.
+#: A node whose members are nearly coplanar (or fewer than three) exceeds it and
+#: gets the singular value decomposition. The library's controlled nodes are at 10–100.
+GRAM_CONDITION_LIMIT = 1e5
 
 
 class StaticsResult(NamedTuple):
@@ -164,6 +172,21 @@ def _directions_at(truss: Truss, k: int, P: np.ndarray) -> tuple[np.ndarray, np.
     return members, (away / np.linalg.norm(away, axis=1)[:, None]).T
 
 
+def pseudo_inverse(B: np.ndarray) -> np.ndarray:
+    """The Moore–Penrose pseudo-inverse ``B⁺`` of a matrix such as eq. (5)'s ``J_kᵀ``.
+
+    ``Bᵀ (B Bᵀ)⁻¹`` by Cholesky when ``B`` has full row rank and ``B Bᵀ`` is well
+    conditioned (:data:`GRAM_CONDITION_LIMIT`): ``np.linalg.pinv(B)`` to round-off,
+    at a fraction of the cost of its singular value decomposition, which is used
+    otherwise.
+    """
+    C_inv = cholesky_inverse_factor(B @ B.T, GRAM_CONDITION_LIMIT) if B.size else None
+    if C_inv is None:
+        return np.linalg.pinv(B)
+    Y = C_inv @ B
+    return Y.T @ C_inv  # Bᵀ C⁻ᵀ C⁻¹ = Bᵀ (C Cᵀ)⁻¹
+
+
 def node_local_member_forces(
     truss: Truss,
     node: str | int,
@@ -188,8 +211,53 @@ def node_local_member_forces(
     k = _node(truss, node)
     F_des = _vector3(desired_force, "desired_force")
     W_k = _weights(truss, True)[3 * k : 3 * k + 3] if weight is None else _vector3(weight, "weight")
-    members, JkT = member_directions_at(truss, k, positions)
-    return members, np.linalg.pinv(JkT) @ (F_des - W_k)
+    return controlled_member_forces(truss, [k], F_des[None], W_k[None], positions)
+
+
+class NodeStatics:
+    """Eqs. (4) and (5) at a set of distinct nodes, stacked over their members, at one pose.
+
+    ``members`` is the union E of the members at the nodes (sorted); ``matrix``
+    B (3n × |E|) holds each node's ``J_kᵀ`` (:func:`member_directions_at`) in
+    its three rows and its members' columns, so that ``B λ_E`` stacks the
+    nodes' ``(Jᵀλ)_k``. Built once per pose; the topology part is cached per truss.
+    """
+
+    __slots__ = ("members", "matrix", "_pseudo_inverse")
+
+    def __init__(self, truss: Truss, nodes: Sequence[int], P: np.ndarray) -> None:
+        """``nodes``: distinct node indices; ``P``: checked positions (N, 3) [m]."""
+        members, node, far, rows, columns = cached_for_truss(
+            truss, f"members at nodes {list(nodes)}", lambda: _stacked_pattern(truss, nodes)
+        )
+        away = P[node] - P[far]  # the columns of every J_kᵀ, as member_directions_at gives them
+        B = np.zeros((3 * len(nodes), members.size))
+        B[rows, columns] = away / np.sqrt(np.add.reduce(away * away, axis=1))[:, None]
+        self.members = members
+        self.matrix = B
+        self._pseudo_inverse: np.ndarray | None = None
+
+    def pseudo_inverse(self) -> np.ndarray:
+        """``B⁺`` (|E| × 3n), computed once (:func:`pseudo_inverse`)."""
+        if self._pseudo_inverse is None:
+            self._pseudo_inverse = pseudo_inverse(self.matrix)
+        return self._pseudo_inverse
+
+    def member_forces(self, desired_forces: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Eq. (5) stacked: ``λ_E = B⁺ (F_des − W)``, the minimum-norm forces [N].
+
+        ``desired_forces``, ``weights``: (n, 3) [N], rows in node order.
+        """
+        return self.pseudo_inverse() @ (desired_forces - weights).reshape(-1)
+
+    def node_forces(self, member_forces: np.ndarray, weights: np.ndarray) -> np.ndarray:
+        """Eq. (4) at the nodes: ``F_k = J_kᵀ λ_{E_k} + W_k``, shape (n, 3) [N].
+
+        ``member_forces``: λ of the members E (in ``members`` order) [N];
+        ``weights``: the nodes' W, (n, 3) [N]. Equal to :func:`node_forces` at
+        these nodes, which sums over every member instead.
+        """
+        return (self.matrix @ member_forces).reshape(-1, 3) + weights
 
 
 def controlled_member_forces(
@@ -203,7 +271,8 @@ def controlled_member_forces(
 
     The 3×|E_k| equations ``J_kᵀ λ = F_des,k − W_k`` of all the nodes are stacked
     over the union E of their members and solved together with the
-    pseudo-inverse; with no shared member this is eq. (5) at each node.
+    pseudo-inverse (:class:`NodeStatics`); with no shared member this is eq. (5)
+    at each node.
 
     Args:
         truss: The truss.
@@ -230,18 +299,12 @@ def controlled_member_forces(
         W = np.asarray(weights, dtype=float)
         if W.shape != (len(ks), 3):
             raise TrussError(f"weights must have shape ({len(ks)}, 3), got {W.shape}")
-    P = _positions(truss, positions)
-    members, node, far, rows, columns = cached_for_truss(
-        truss, f"members at nodes {ks}", lambda: _stacked_pattern(truss, ks)
-    )
-    away = P[node] - P[far]  # the columns of every J_kᵀ, as member_directions_at gives them
-    B = np.zeros((3 * len(ks), members.size))
-    B[rows, columns] = away / np.linalg.norm(away, axis=1)[:, None]
-    return members, np.linalg.pinv(B) @ (F_des - W).reshape(-1)
+    statics = NodeStatics(truss, ks, _positions(truss, positions))
+    return statics.members, statics.member_forces(F_des, W)
 
 
-def _stacked_pattern(truss: Truss, ks: list[int]) -> tuple[np.ndarray, ...]:
-    """For :func:`controlled_member_forces`: the union E of the members at nodes ``ks``
+def _stacked_pattern(truss: Truss, ks: Sequence[int]) -> tuple[np.ndarray, ...]:
+    """For :class:`NodeStatics`: the union E of the members at nodes ``ks``
     (sorted) and, per (node, member) pair, the node, the member's far end, and the
     rows (pair, 3) and column (pair, 1) of its direction in the stacked matrix."""
     local = [np.array(truss.members_at(k), dtype=np.intp) for k in ks]
