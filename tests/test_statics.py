@@ -16,6 +16,7 @@ from vtt.truss import (
     node_local_member_forces,
     random_truss,
     rigidity_analysis,
+    rigidity_matrix,
     solve_statics,
     weight_vector,
 )
@@ -327,7 +328,7 @@ def test_pseudo_inverse_equals_numpys_for_full_rank_rank_deficient_and_ill_condi
     "name, nodes",
     [("double_tetrahedron", ("n3", "n7")), ("octahedron", ("g0", "g1")), ("pyramid", ("n4",))],
 )
-def test_node_statics_at_controlled_nodes_equal_eq4_and_the_minimum_norm_eq5(name, nodes):
+def test_node_statics_at_controlled_nodes_equal_eq3_eq4_and_the_minimum_norm_eq5(name, nodes):
     from vtt.truss.library import configuration
     from vtt.truss.statics import NodeStatics, member_directions_at
 
@@ -342,6 +343,8 @@ def test_node_statics_at_controlled_nodes_equal_eq4_and_the_minimum_norm_eq5(nam
         expected = node_forces(truss, lam, positions=P).reshape(-1, 3)[ks]  # eq. (4), all members
         got = statics.node_forces(lam[statics.members], W)
         np.testing.assert_allclose(got, expected, rtol=0, atol=1e-11)
+        J = rigidity_matrix(truss, P)[statics.members]  # eq. (3), every member's row
+        np.testing.assert_allclose(statics.rigidity_rows(), J, rtol=0, atol=1e-15)
         # eq. (5): the least-squares solution of least norm, from an SVD-based solver
         B = np.zeros((3 * len(ks), statics.members.size))
         for row, k in enumerate(ks):

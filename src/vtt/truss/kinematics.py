@@ -9,7 +9,7 @@ node b's, so that ``L̇ = J Ṗ``. Stacked vectors are node-major.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -131,9 +131,9 @@ def rigidity_matrix(
     """
     if sparse:
         return sparse_rigidity_matrix(truss, positions)
-    cols, data = _rigidity_entries(truss, positions)
+    u = unit_vectors(truss, positions)
     J = np.zeros((truss.num_members, 3 * truss.num_nodes))
-    np.put_along_axis(J, cols, data, axis=1)
+    J.reshape(-1)[_rigidity_entries(truss)] = np.hstack([u, -u]).reshape(-1)
     return J
 
 
@@ -151,10 +151,14 @@ def _sparse_from_units(truss: Truss, u: np.ndarray) -> sp.csr_matrix:
     )
 
 
-def _rigidity_entries(truss: Truss, positions: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
-    """Column indices and values of the six non-zeros of each row of J, each (M, 6)."""
-    u = unit_vectors(truss, positions)
-    return _rigidity_columns(truss), np.hstack([u, -u])
+def _rigidity_entries(truss: Truss) -> np.ndarray:
+    """Where the six non-zeros of each row of J are in J flattened, (6M,), once per truss."""
+
+    def compute() -> np.ndarray:
+        rows = np.arange(truss.num_members)[:, None] * (3 * truss.num_nodes)
+        return (rows + _rigidity_columns(truss)).reshape(-1)
+
+    return cached_for_truss(truss, "rigidity entries", compute)
 
 
 def _rigidity_columns(truss: Truss) -> np.ndarray:
@@ -167,11 +171,11 @@ def _rigidity_columns(truss: Truss) -> np.ndarray:
 #: Values derived from a truss and cached by ``(id, what)``, each entry keeping its
 #: truss alive so that the id is not reused while it is cached; a few trusses are
 #: in use at a time, so the oldest entry is dropped past this many.
-_TRUSS_CACHE: dict[tuple[int, str], tuple[Truss, Any]] = {}
+_TRUSS_CACHE: dict[tuple[int, Hashable], tuple[Truss, Any]] = {}
 TRUSS_CACHE_SIZE = 32
 
 
-def cached_for_truss(truss: Truss, what: str, compute: Callable[[], Any]) -> Any:
+def cached_for_truss(truss: Truss, what: Hashable, compute: Callable[[], Any]) -> Any:
     """``compute()`` once per (immutable) truss and ``what``; the caller must not modify it."""
     key = (id(truss), what)
     cached = _TRUSS_CACHE.get(key)
@@ -406,13 +410,15 @@ def solve_gram(
     return GramSolution(y, 0)
 
 
-def _check_lengths(truss: Truss, lengths: np.ndarray) -> np.ndarray:
+def _check_lengths(truss: Truss, lengths: np.ndarray) -> tuple[np.ndarray, float]:
+    """The lengths as an array [m], checked, and their sum [m]."""
     L = np.asarray(lengths, dtype=float)
     if L.shape != (truss.num_members,):
         raise TrussError(
             f"lengths must have shape ({truss.num_members},), one per member, got {L.shape}"
         )
-    if L.size and not (L.min() > 0 and math.isfinite(float(np.add.reduce(L)))):
+    total = float(np.add.reduce(L))
+    if L.size and not (L.min() > 0 and math.isfinite(total)):
         # a NaN, an infinity or a length <= 0 (or a sum of huge ones): find it
         bad = np.flatnonzero(~np.isfinite(L) | (L <= 0))
         if bad.size:
@@ -421,7 +427,7 @@ def _check_lengths(truss: Truss, lengths: np.ndarray) -> np.ndarray:
                 f"length of member '{truss.member_names[i]}' must be a finite positive number "
                 f"of metres, got {L[i]!r}"
             )
-    return L
+    return L, total
 
 
 def forward_kinematics(
@@ -460,7 +466,7 @@ def forward_kinematics(
         UnreachableLengthsError: The RMS length error cannot be brought below
             ``tolerance`` (contradictory lengths, e.g. violating the triangle inequality).
     """
-    L = _check_lengths(truss, lengths)
+    L, total = _check_lengths(truss, lengths)
     free = _free_coordinates(truss)
     x = _positions(truss, guess).reshape(-1)[free.index]  # the free coordinates, a copy
     n, M = x.size, L.size
@@ -478,7 +484,7 @@ def forward_kinematics(
     cost = float(r @ r)
     iterations = 0
     if n:
-        scale = float(np.add.reduce(L)) / L.size  # np.mean(L), same rounding
+        scale = total / L.size  # np.mean(L), same rounding
         # [m] default: steps below this change nothing in double precision
         step_tol = 1e-13 * scale if step_tolerance is None else float(step_tolerance)
         converged = 1e-15 * scale  # [m] an RMS length error at round-off
@@ -496,7 +502,7 @@ def forward_kinematics(
             G = (J.T @ J).tocsr()
             g = J.T @ r
         if iterations == 0:
-            solution = solve_gram(G, -g)
+            solution = solve_gram(G, g)  # the step is −y
             if solution.deficiency:
                 raise MechanismError(
                     f"forward kinematics of '{truss.name}': the member lengths do not "
@@ -513,14 +519,13 @@ def forward_kinematics(
                 if mu:
                     damping = mu * float(G.diagonal().mean())
                     damped = G + damping * (np.eye(n) if dense else sp.identity(n, format="csr"))
-                solution = solve_gram(damped, -g, prove_nonsingular=False)
+                solution = solve_gram(damped, g, prove_nonsingular=False)
             iterations += 1
             if solution.y is None:
                 mu = max(1e-6, 10 * mu)  # singular away from the start: damp
                 continue
-            step = solution.y
-            step_size = float(np.abs(step).max())
-            x_new = x + step
+            step_size = float(np.abs(solution.y).max())
+            x_new = x - solution.y
             d_new, member_lengths_new = geometry(x_new)
             r_new = member_lengths_new - L
             cost_new = float(r_new @ r_new)

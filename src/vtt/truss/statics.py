@@ -223,18 +223,22 @@ class NodeStatics:
     nodes' ``(Jᵀλ)_k``. Built once per pose; the topology part is cached per truss.
     """
 
-    __slots__ = ("members", "matrix", "_pseudo_inverse")
+    __slots__ = ("members", "matrix", "_truss", "_pattern", "_units", "_pseudo_inverse")
 
     def __init__(self, truss: Truss, nodes: Sequence[int], P: np.ndarray) -> None:
         """``nodes``: distinct node indices; ``P``: checked positions (N, 3) [m]."""
-        members, node, far, rows, columns = cached_for_truss(
-            truss, f"members at nodes {list(nodes)}", lambda: _stacked_pattern(truss, nodes)
+        pattern = cached_for_truss(
+            truss, ("members at nodes", tuple(nodes)), lambda: _stacked_pattern(truss, nodes)
         )
-        away = P[node] - P[far]  # the columns of every J_kᵀ, as member_directions_at gives them
-        B = np.zeros((3 * len(nodes), members.size))
-        B[rows, columns] = away / np.sqrt(np.add.reduce(away * away, axis=1))[:, None]
-        self.members = members
+        away = P[pattern.node] - P[pattern.far]  # each J_kᵀ column, as member_directions_at's
+        units = away / np.sqrt(np.add.reduce(away * away, axis=1))[:, None]
+        B = np.zeros((3 * len(nodes), pattern.members.size))
+        B.reshape(-1)[pattern.entries] = units.reshape(-1)
+        self.members = pattern.members
         self.matrix = B
+        self._truss = truss
+        self._pattern = pattern
+        self._units = units
         self._pseudo_inverse: np.ndarray | None = None
 
     def pseudo_inverse(self) -> np.ndarray:
@@ -258,6 +262,19 @@ class NodeStatics:
         these nodes, which sums over every member instead.
         """
         return (self.matrix @ member_forces).reshape(-1, 3) + weights
+
+    def rigidity_rows(self) -> np.ndarray:
+        """The members' rows of the rigidity matrix J (eq. 3), (|E| × 3N), from B's unit vectors.
+
+        Equal to ``rigidity_matrix(truss, P)[members]``: a member's unit vector
+        away from its far end sits in a controlled node's columns, its negative
+        in the far end's, whichever of the two is end a.
+        """
+        J = np.zeros((self.members.size, 3 * self._truss.num_nodes))
+        flat = J.reshape(-1)
+        flat[self._pattern.near] = self._units.reshape(-1)
+        flat[self._pattern.far_entries] = -self._units.reshape(-1)
+        return J
 
 
 def controlled_member_forces(
@@ -303,28 +320,46 @@ def controlled_member_forces(
     return statics.members, statics.member_forces(F_des, W)
 
 
-def _stacked_pattern(truss: Truss, ks: Sequence[int]) -> tuple[np.ndarray, ...]:
-    """For :class:`NodeStatics`: the union E of the members at nodes ``ks``
-    (sorted) and, per (node, member) pair, the node, the member's far end, and the
-    rows (pair, 3) and column (pair, 1) of its direction in the stacked matrix."""
+class _StackedPattern(NamedTuple):
+    """Topology of :class:`NodeStatics`, per (node, member) pair: the pair's node and the
+    member's far end, and the flat indices of its three direction entries in B and in
+    the rigidity rows (at the node's columns and at the far end's)."""
+
+    members: np.ndarray
+    node: np.ndarray
+    far: np.ndarray
+    entries: np.ndarray
+    near: np.ndarray
+    far_entries: np.ndarray
+
+
+def _stacked_pattern(truss: Truss, ks: Sequence[int]) -> _StackedPattern:
+    """For :class:`NodeStatics`: the union E of the members at nodes ``ks`` (sorted)
+    and where each (node, member) pair's direction goes."""
     local = [np.array(truss.members_at(k), dtype=np.intp) for k in ks]
     members = np.unique(np.concatenate(local))
     column = {int(i): c for c, i in enumerate(members)}
-    node, far, rows, columns = [], [], [], []
+    node, far, entries, near, far_entries = [], [], [], [], []
+    width = 3 * truss.num_nodes
     for row, (k, m) in enumerate(zip(ks, local, strict=True)):
         for i in m:
             a, b = truss.member_nodes[i]
+            other = b if a == k else a
+            c = column[int(i)]
             node.append(k)
-            far.append(b if a == k else a)
-            rows.append([3 * row, 3 * row + 1, 3 * row + 2])
-            columns.append([column[int(i)]])
-    pairs = len(node)
-    return (
+            far.append(other)
+            for axis in range(3):
+                entries.append((3 * row + axis) * members.size + c)
+                near.append(c * width + 3 * k + axis)
+                far_entries.append(c * width + 3 * other + axis)
+    index = {"dtype": np.intp}
+    return _StackedPattern(
         members,
-        np.array(node, dtype=np.intp),
-        np.array(far, dtype=np.intp),
-        np.array(rows, dtype=np.intp).reshape(pairs, 3),
-        np.array(columns, dtype=np.intp).reshape(pairs, 1),
+        np.array(node, **index),
+        np.array(far, **index),
+        np.array(entries, **index),
+        np.array(near, **index),
+        np.array(far_entries, **index),
     )
 
 
