@@ -1,20 +1,24 @@
 """Host-side cost of one control tick of each truss controller, and of its reference.
 
 For each scene of ``sim_speed.py`` (and a double-tetrahedron grasp whose object
-moves on a circle, so that the lengths change at every tick) a few seconds of
-the closed loop with the ``paper`` controller are recorded in the digital twin;
-each controller then replays the recorded observations and references from a
-fresh start (best of several repeats, mean per tick). The pieces of a tick
-(forward kinematics, eq. 6 with its hooks, eq. 5 with the limit rule, the
-rest: input checks, eq. 4, commands, diagnostics) are timed in a separate pass
-through wrappers, so their shares are approximate. The references' own cost
-(what the runner calls once per tick: the grasp reference, the experiments'
-references, the trajectories at one time) is timed per call.
+moves on a circle, so that the lengths change at nearly every tick) a few
+seconds of the closed loop with the ``paper`` controller are recorded in the
+digital twin; each controller then replays the recorded observations and
+references from a fresh start, several times, and each tick counts with its
+least time (which filters out the machine's hiccups); the table gives the mean
+over the ticks. The pieces of a tick are timed through wrappers in separate
+replays (the least total counts), so their shares are approximate: forward
+kinematics (only on ticks with new lengths), the statics of the controlled
+nodes at a new pose, eq. (6) with its hook, eq. (5) with the limit rule (incl.
+its pseudo-inverse at a new pose), feed-forward rates, and the rest (input
+checks, eq. (4), commands, diagnostics). The references' own cost (what a runner
+calls once per tick: the grasp reference, the experiments' references, the
+trajectories at one time) is timed per call.
 
     python benchmarks/controller_speed.py [--json] [--seconds 3] [--repeats 5]
 
-``--json`` prints ``{"controllers": {SCENE: {CONTROLLER: {"us_per_tick": x,
-"pieces_us": {...}}}}, "references": {NAME: us}}``.
+``--json`` prints ``{"controllers": {SCENE: {"new_lengths_fraction": f, CONTROLLER:
+{"us_per_tick": x, "pieces_us": {...}}}}, "references": {NAME: us}}``.
 """
 
 from __future__ import annotations
@@ -117,6 +121,7 @@ def _timed(function: Callable, totals: dict, key: str) -> Callable:
 
 PIECES = {
     "fk": (hybrid, "forward_kinematics"),
+    "statics": (hybrid, "NodeStatics"),
     "eq6": (None, "node_force_commands"),
     "eq5_limits": (None, "distribute"),
     "rates": (None, "member_rates"),
@@ -235,8 +240,9 @@ def main() -> None:
                 continue
             shares = " ".join(f"{r['pieces_us'][n]:10.1f}" for n in names)
             print(f"{scene:<26} {controller:<10} {r['us_per_tick']:8.1f}  {shares}")
-    print("pieces [us per tick, through wrappers]: forward kinematics, eq. 6 (node force")
-    print("commands), eq. 5 with the limit rule (distribute), feed-forward rates, the rest.")
+    print("pieces [us per tick, through wrappers]: forward kinematics, statics at a new pose,")
+    print("eq. 6 (node force commands), eq. 5 with the limit rule (distribute), feed-forward")
+    print("rates, the rest (checks, eq. 4, commands, diagnostics).")
     print("ticks with new lengths: " + ", ".join(
         f"{s} {r['new_lengths_fraction']:.0%}" for s, r in results["controllers"].items()
     ))  # fmt: skip

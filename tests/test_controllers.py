@@ -6,18 +6,20 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.optimize import lsq_linear
 
+from vtt.control.baselines import BOUNDED_LSQ_REGULARISATION, bounded_least_squares
 from vtt.control.config import ControllerConfig
 from vtt.control.hybrid import PaperController, scale_into_limits
 from vtt.control.reference import Reference
 from vtt.control.registry import CONTROLLERS, make_controller
 from vtt.errors import ControlError
-from vtt.signals import ModuleState, Observation
-from vtt.truss.kinematics import lengths_from_positions
+from vtt.signals import MemberCommand, ModuleState, Observation
+from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
 from vtt.truss.library import GRASP_NODES, TARGET_NODES, configuration
 from vtt.truss.model import Member, Truss
 from vtt.truss.parameters import GRAVITY
-from vtt.truss.statics import node_forces
+from vtt.truss.statics import member_directions_at, node_forces, weight_vector
 from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH
 
 CASES = [
@@ -357,3 +359,202 @@ def test_members_away_from_the_controlled_nodes_hold_their_length_under_pure_len
         else:
             assert by_length.members[m].length == pytest.approx(start[i], abs=1e-12)
             assert by_force.members[m].length == by_length.members[m].length
+
+
+def independent_paper_tick(truss, nodes, k_pos, lengths, measured_forces, guess, P_des, F_des):
+    """Eqs. (4)–(6) and the scaling rule the slow way: forward kinematics to round-off,
+    eq. (4) over every member, eq. (5) by numpy's SVD pseudo-inverse, s by hand."""
+    P = forward_kinematics(truss, lengths, guess=guess, tolerance=5e-3).positions
+    ks = [truss.node_index(n) for n in nodes]
+    F_meas = node_forces(truss, measured_forces, positions=P).reshape(-1, 3)[ks]
+    F_cmd = np.array([F_des[n] + k_pos * (P_des[n] - P[k]) for n, k in zip(nodes, ks, strict=True)])
+    members = sorted({i for k in ks for i in truss.members_at(k)})
+    B = np.zeros((3 * len(ks), len(members)))
+    for row, k in enumerate(ks):
+        at, JkT = member_directions_at(truss, k, P)
+        B[3 * row : 3 * row + 3, [members.index(i) for i in at]] = JkT
+    W = weight_vector(truss).reshape(-1, 3)[ks]
+    lam = np.linalg.pinv(B) @ (F_cmd - W).reshape(-1)
+    lo, hi = truss.force_limits[members].T
+    s = 1.0  # the largest factor <= 1 that brings each member to its limit (the rule)
+    for f, low, high in zip(lam, lo, hi, strict=True):
+        if f > high or f < low:
+            factor = (high if f > high else low) / f
+            s = min(s, factor) if factor >= 0 else s
+    return P, F_meas, F_cmd, members, np.clip(s * lam, lo, hi)
+
+
+@pytest.mark.parametrize("name, nodes", CASES)
+def test_paper_ticks_over_a_moving_pose_equal_the_slow_computation(name, nodes):
+    # Quantised lengths (the tooth count) of a pose that moves up to a millimetre per tick,
+    # every other tick unchanged (the controller then reuses the last pose); commands large
+    # enough to hit the force limits now and then. The pose of an over-constrained truss
+    # (the pyramid) is a least-squares one, flat to ~1e-10 m: its forces agree to ~1e-7 N.
+    truss = configuration(name)
+    atol = 1e-7 if name == "pyramid" else 1e-9
+    rng = np.random.default_rng(9)
+    k_pos = 300.0
+    controller = PaperController(truss, ControllerConfig(nodes, k_pos=k_pos))
+    P_true, P_prev = truss.positions, truss.positions
+    scaled = 0
+    for tick in range(40):
+        if tick % 2:
+            P_true = random_pose(truss.with_positions(P_true), rng, 5e-4)
+        lengths = np.round(lengths_from_positions(truss, P_true) / 1.675e-4) * 1.675e-4
+        forces = rng.normal(0, 40, truss.num_members)
+        states = zip(truss.member_names, lengths, forces, strict=True)
+        obs = Observation(0.02 * tick, {m: ModuleState(float(v), float(f)) for m, v, f in states})
+        P_des = {n: P_true[truss.node_index(n)] + rng.normal(0, 0.05, 3) for n in nodes}
+        F_des = {n: rng.normal(0, 60 if tick % 5 else 600, 3) for n in nodes}
+        cmd = controller.step(obs, Reference(P_des, F_des), 0.02)
+        P, F_meas, F_cmd, members, expected = independent_paper_tick(
+            truss, nodes, k_pos, lengths, forces, P_prev, P_des, F_des
+        )
+        P_prev = P
+        assert cmd.valid
+        np.testing.assert_allclose(cmd.info["node_positions"], P, rtol=0, atol=atol / 300)
+        np.testing.assert_allclose(cmd.info["F_meas"], F_meas, rtol=0, atol=atol)
+        np.testing.assert_allclose(cmd.info["F_cmd"], F_cmd, rtol=0, atol=atol)
+        got = [cmd.members[truss.member_names[i]].force for i in members]
+        np.testing.assert_allclose(got, expected, rtol=0, atol=atol)
+        scaled += cmd.info["force_scale"] < 1
+    assert 0 < scaled < 40
+
+
+def test_decoupled_with_a_selection_per_node_equals_the_raibert_craig_law():
+    truss = configuration("double_tetrahedron")
+    nodes = GRASP_NODES["double_tetrahedron"]
+    e = np.array([0.0, 1.0, 0.0])
+    S = np.eye(3) - np.outer(e, e)
+    config = ControllerConfig(nodes, k_pos=250.0, k_force=0.4, position_axes={nodes[0]: S})
+    controller = make_controller("decoupled", truss, config)
+    rng = np.random.default_rng(10)
+    P = random_pose(truss, rng, 0.01)
+    forces = rng.normal(0, 20, truss.num_members)
+    P_des = {n: P[truss.node_index(n)] + rng.normal(0, 0.02, 3) for n in nodes}
+    F_des = {n: rng.normal(0, 20, 3) for n in nodes}
+    cmd = controller.step(observe(truss, P, forces), Reference(P_des, F_des), 0.02)
+    F_meas = node_forces(truss, forces, positions=cmd.info["node_positions"]).reshape(-1, 3)
+    for row, n in enumerate(nodes):
+        k = truss.node_index(n)
+        selection = S if n == nodes[0] else np.eye(3)
+        position_part = 250.0 * (P_des[n] - cmd.info["node_positions"][k])
+        force_part = F_des[n] + 0.4 * (F_des[n] - F_meas[k])
+        expected = selection @ position_part + (np.eye(3) - selection) @ force_part
+        np.testing.assert_allclose(cmd.info["F_cmd"][row], expected, rtol=0, atol=1e-9)
+
+
+def test_vtt_plus_at_its_limits_distributes_as_scipys_bounded_least_squares():
+    truss = configuration("double_tetrahedron")
+    nodes = GRASP_NODES["double_tetrahedron"]
+    plus = make_controller("vtt-plus", truss, ControllerConfig(nodes, k_pos=0.0))
+    P = truss.positions
+    F_des = {nodes[0]: np.array([400.0, 0.0, -900.0]), nodes[1]: np.array([0.0, -300.0, 50.0])}
+    cmd = plus.step(
+        observe(truss, P), Reference({n: P[truss.node_index(n)] for n in nodes}, F_des), 0.02
+    )
+    members = sorted({i for n in nodes for i in truss.members_at(n)})
+    B = np.zeros((6, len(members)))
+    for row, n in enumerate(nodes):
+        at, JkT = member_directions_at(truss, n, P)
+        B[3 * row : 3 * row + 3, [members.index(i) for i in at]] = JkT
+    W = weight_vector(truss).reshape(-1, 3)[[truss.node_index(n) for n in nodes]]
+    b = (np.array([F_des[n] for n in nodes]) - W).reshape(-1)
+    eps = BOUNDED_LSQ_REGULARISATION
+    A = np.vstack([B, eps * np.eye(len(members))])
+    lo, hi = truss.force_limits[members].T
+    expected = lsq_linear(A, np.concatenate([b, np.zeros(len(members))]), (lo, hi),
+                          method="bvls", tol=1e-15).x  # fmt: skip
+    got = [cmd.members[truss.member_names[i]].force for i in members]
+    assert cmd.saturated and np.any(np.isclose(got, lo) | np.isclose(got, hi))
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-9)
+
+
+def random_bounded_problem(rng, rows, columns, self_stress=False):
+    B = rng.normal(size=(rows, columns))
+    if self_stress:  # a column that the others make: equally good solutions, told apart by eps
+        B[:, -1] = B[:, :-1] @ rng.normal(size=columns - 1)
+    return B, rng.normal(0, 100, rows), -rng.uniform(5, 150, columns), rng.uniform(5, 250, columns)
+
+
+def scipy_bounded(B, b, lo, hi, eps):
+    A = np.vstack([B, eps * np.eye(B.shape[1])])
+    target = np.concatenate([b, np.zeros(B.shape[1])])
+    return lsq_linear(A, target, (lo, hi), method="bvls", tol=1e-15).x
+
+
+def test_bounded_least_squares_equals_scipys_on_random_problems_with_active_bounds():
+    rng = np.random.default_rng(11)
+    eps = BOUNDED_LSQ_REGULARISATION
+    active = 0
+    for _ in range(300):
+        rows = int(rng.choice([3, 6]))
+        B, b, lo, hi = random_bounded_problem(rng, rows, int(rng.integers(1, rows + 1)))
+        x = bounded_least_squares(B, b, lo, hi, eps)
+        expected = scipy_bounded(B, b, lo, hi, eps)
+        np.testing.assert_allclose(
+            x, expected, rtol=0, atol=1e-9 * max(1.0, np.abs(expected).max())
+        )
+        active += bool(np.any((x <= lo) | (x >= hi)))
+    assert 100 < active < 300
+
+
+def test_bounded_least_squares_with_more_members_than_equations_is_at_least_as_good_as_scipys():
+    # Several member-force vectors meet the equations equally well (self-stress); only the
+    # eps² term tells them apart, so the minimiser is flat to round-off at that scale:
+    # compare the objective, and the solution to the flatness it allows.
+    rng = np.random.default_rng(12)
+    eps = BOUNDED_LSQ_REGULARISATION
+    for trial in range(300):
+        rows = int(rng.choice([3, 6]))
+        columns = int(rng.integers(rows + 1, rows + 4))
+        B, b, lo, hi = random_bounded_problem(rng, rows, columns, self_stress=trial % 3 == 0)
+        x = bounded_least_squares(B, b, lo, hi, eps)
+        expected = scipy_bounded(B, b, lo, hi, eps)
+
+        def objective(z, B=B, b=b):
+            return float(np.sum((B @ z - b) ** 2) + eps**2 * np.sum(z**2))
+
+        assert np.all(x >= lo) and np.all(x <= hi)
+        assert objective(x) <= objective(expected) + 1e-9 * (1.0 + objective(expected))
+        np.testing.assert_allclose(
+            x, expected, rtol=0, atol=0.05 * max(1.0, np.abs(expected).max())
+        )
+
+
+def test_bounded_least_squares_keeps_a_member_whose_limits_coincide_and_falls_back_to_scipy():
+    rng = np.random.default_rng(13)
+    eps = BOUNDED_LSQ_REGULARISATION
+    B, b, lo, hi = random_bounded_problem(rng, 6, 6)
+    lo[2] = hi[2] = 12.5  # a member held at one force: the others solve for the rest
+    x = bounded_least_squares(B, b, lo, hi, eps)
+    keep = [0, 1, 3, 4, 5]
+    reduced = scipy_bounded(B[:, keep], b - 12.5 * B[:, 2], lo[keep], hi[keep], eps)
+    assert x[2] == 12.5
+    np.testing.assert_allclose(x[keep], reduced, rtol=0, atol=1e-9 * np.abs(reduced).max())
+    # with no iteration allowed, scipy's BVLS answers instead
+    B, b, lo, hi = random_bounded_problem(rng, 6, 6)
+    fallback = bounded_least_squares(B, b, lo, hi, eps, max_iterations=0)
+    A = np.vstack([B, eps * np.eye(6)])
+    default = lsq_linear(A, np.concatenate([b, np.zeros(6)]), (lo, hi), method="bvls").x
+    np.testing.assert_array_equal(fallback, default)
+
+
+def test_force_modes_equal_force_mode_one_at_a_time():
+    forces, rates = [12.5, -3.0, 0.0], [0.01, 0.0, -0.2]
+    built = MemberCommand.force_modes(np.array(forces), rates)
+    assert built == [
+        MemberCommand.force_mode(f, rate=r) for f, r in zip(forces, rates, strict=True)
+    ]
+    assert [c.wire() for c in built] == [
+        (MODE_FORCE, f, r) for f, r in zip(forces, rates, strict=True)
+    ]
+    with pytest.raises(AttributeError):
+        built[0].force = 1.0  # frozen like any other
+
+
+def test_a_finite_reference_with_vectors_of_different_shapes_is_finite_and_a_nan_is_not():
+    assert Reference({"n3": np.zeros(3)}, {"n3": 5.0}).is_finite()
+    assert not Reference({"n3": np.zeros(3)}, {"n3": [1.0, math.nan]}).is_finite()
+    assert not Reference({"n3": np.zeros(3)}, lengths={"m03": math.inf}).is_finite()
+    assert not Reference({"n3": "here"}).is_finite()

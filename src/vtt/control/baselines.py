@@ -14,13 +14,15 @@
   the trajectory's velocity through the rigidity matrix (L̇_des = J Ṗ_des)
   to the member loops, so that a friction-bound actuator moves with the
   reference instead of after a position error has built up; (3) member force
-  distribution by bounded least squares (``scipy.optimize.lsq_linear``), which
+  distribution by bounded least squares (:func:`bounded_least_squares`), which
   keeps every member inside its limits while meeting the commanded node forces
   as closely as they allow, instead of shrinking the whole command; (4) the
   modules' dead-zone compensation switched on (see ``module_settings``).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.optimize import lsq_linear
@@ -29,13 +31,107 @@ from vtt.control.config import ControllerConfig
 from vtt.control.hybrid import TrussController, commanded_node_force
 from vtt.control.reference import Reference
 from vtt.signals import Command
+from vtt.truss.kinematics import cholesky_inverse_factor
 from vtt.truss.model import Truss
-from vtt.truss.statics import member_directions_at
+from vtt.truss.statics import GRAM_CONDITION_LIMIT
 
 #: Relative Tikhonov weight in the bounded least squares: picks the smallest
 #: member forces among equally good ones (the pyramid's self-stress), like the
 #: pseudo-inverse, without changing a determinate solution measurably.
 BOUNDED_LSQ_REGULARISATION = 1e-6
+
+#: A member force this close to a limit counts as at it (np.isclose's tolerances).
+LIMIT_RTOL, LIMIT_ATOL = 1e-5, 1e-8
+
+
+def regularised_pseudo_inverse(B: np.ndarray, eps: float) -> np.ndarray:
+    """``R`` such that ``x = R b`` minimises ``‖B x − b‖² + eps² ‖x‖²``, shape of ``Bᵀ``.
+
+    ``Bᵀ (B Bᵀ + eps² I)⁻¹``, or with fewer columns than rows the same matrix as
+    ``(Bᵀ B + eps² I)⁻¹ Bᵀ``: through the smaller Gram matrix, by Cholesky where it
+    is well conditioned (:data:`~vtt.truss.statics.GRAM_CONDITION_LIMIT`); else the
+    pseudo-inverse of the stacked ``[B; eps I]`` (singular value decomposition).
+    """
+    rows, columns = B.shape
+    if B.size == 0:
+        return np.zeros((columns, rows))
+    wide = rows <= columns
+    G = B @ B.T if wide else B.T @ B
+    G.flat[:: G.shape[0] + 1] += eps * eps
+    C_inv = cholesky_inverse_factor(G, GRAM_CONDITION_LIMIT)
+    if C_inv is None:
+        return np.linalg.pinv(np.vstack([B, eps * np.eye(columns)]))[:, :rows]
+    G_inv = C_inv.T @ C_inv
+    return B.T @ G_inv if wide else G_inv @ B.T
+
+
+def bounded_least_squares(
+    B: np.ndarray,
+    b: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    eps: float,
+    unconstrained: np.ndarray | None = None,
+    max_iterations: int | None = None,
+) -> np.ndarray:
+    """The minimiser of ``‖B x − b‖² + eps² ‖x‖²`` over ``lo ≤ x ≤ hi``, by a primal active set.
+
+    The problem ``scipy.optimize.lsq_linear`` solves for ``A = [B; eps I]`` and
+    ``[b; 0]``; with ``eps > 0`` it is strictly convex, its minimiser unique.
+    Start: the unconstrained minimiser (``unconstrained``: its operator, see
+    :func:`regularised_pseudo_inverse`, if known), which is the answer when it
+    lies in the box, else clipped into it. Each iteration minimises over the
+    coordinates not held at a bound; a step that would leave the box stops at
+    the first bound it meets, which then holds that coordinate. At a minimiser
+    of the current face, a held coordinate whose bound holds it the wrong way
+    (the gradient has the wrong sign there: moving inwards would lower the
+    objective) is released. The objective falls at each release, so no set of
+    held coordinates comes back and the method ends, here in a few iterations.
+    Should round-off make it cycle, after ``max_iterations`` (default 10 per
+    coordinate) scipy's BVLS solves the problem instead.
+    """
+    R = regularised_pseudo_inverse(B, eps) if unconstrained is None else unconstrained
+    x = R @ b
+    bounds = list(zip(lo.tolist(), hi.tolist(), strict=True))
+    if all(low <= v <= high for v, (low, high) in zip(x.tolist(), bounds, strict=True)):
+        return x
+    m = x.size
+    x = np.clip(x, lo, hi)
+    held = (x <= lo) | (x >= hi)
+    releasable = lo < hi
+    # gradient entries below this are round-off: |B|(|B| |x| + |b|) times a few ulps
+    norm = float(np.linalg.norm(B))
+    tolerance = 1e-15 * norm * (norm * float(np.abs(x).max()) + float(np.abs(b).max()))
+    for _ in range(10 * m if max_iterations is None else max_iterations):
+        target = x.copy()
+        free = ~held
+        if free.any():
+            rhs = b - B[:, held] @ x[held]
+            target[free] = regularised_pseudo_inverse(B[:, free], eps) @ rhs
+        # the longest step towards the target that stays in the box, and the bound it meets
+        alpha, blocking = 1.0, -1
+        for i in np.flatnonzero(free).tolist():
+            low, high = bounds[i]
+            if low <= target[i] <= high:
+                continue
+            bound = high if target[i] > high else low
+            fraction = (bound - x[i]) / (target[i] - x[i])
+            if fraction < alpha:
+                alpha, blocking = fraction, i
+        x += alpha * (target - x)
+        if blocking >= 0:
+            low, high = bounds[blocking]
+            x[blocking] = high if target[blocking] > high else low
+            held[blocking] = True
+            continue
+        gradient = B.T @ (B @ x - b) + eps * eps * x  # half the objective's gradient
+        wrong = held & releasable & np.where(x <= lo, gradient < -tolerance, gradient > tolerance)
+        if not wrong.any():
+            return np.clip(x, lo, hi)  # the last step may pass a bound by round-off
+        held[int(np.argmax(np.where(wrong, np.abs(gradient), -1.0)))] = False
+    A = np.vstack([B, eps * np.eye(m)])
+    solution = lsq_linear(A, np.concatenate([b, np.zeros(m)]), bounds=(lo, hi), method="bvls")
+    return np.clip(solution.x, lo, hi)
 
 
 class DecoupledController(TrussController):
@@ -43,18 +139,21 @@ class DecoupledController(TrussController):
 
     name = "decoupled"
 
-    def node_force_commands(self, P, measured, reference, dt):
-        out = np.empty((len(self._nodes), 3))
+    def __init__(self, truss: Truss, config: ControllerConfig) -> None:
+        super().__init__(truss, config)
         eye = np.eye(3)
-        for row, (name, k) in enumerate(
-            zip(self.config.controlled_nodes, self._nodes, strict=True)
-        ):
-            S = self.config.position_axes.get(name, eye)
-            F_des = np.asarray(reference.forces.get(name, np.zeros(3)), float)
-            position_part = self.config.k_pos @ (np.asarray(reference.positions[name]) - P[k])
-            force_part = F_des + self.config.k_force * (F_des - measured[row])
-            out[row] = S @ position_part + (eye - S) @ force_part
-        return out
+        self._selection = np.array(
+            [config.position_axes.get(n, eye) for n in config.controlled_nodes]
+        )
+        self._complement = eye - self._selection
+
+    def node_force_commands(self, P, measured, P_des, F_des, dt):
+        position_part = (P_des - P) @ self.config.k_pos.T  # k_pos (P_des − P) at each node
+        force_part = F_des + self.config.k_force * (F_des - measured)
+        # S (position part) + (I − S) (force part), one 3×3 pair per node
+        out = self._selection @ position_part[:, :, None]
+        out += self._complement @ force_part[:, :, None]
+        return out[:, :, 0]
 
 
 class LengthController(TrussController):
@@ -85,68 +184,67 @@ class VttPlusController(TrussController):
 
     name = "vtt-plus"
 
+    def __init__(self, truss: Truss, config: ControllerConfig) -> None:
+        super().__init__(truss, config)
+
+        def near(bound: float, inwards: float) -> float:
+            """Where np.isclose(force, bound) starts, coming from inside the limits."""
+            if not math.isfinite(bound):
+                return bound
+            return bound + inwards * (LIMIT_ATOL + LIMIT_RTOL * abs(bound))
+
+        self._near_limits = [
+            (near(lo, 1.0), near(hi, -1.0)) for lo, hi in self._force_limits.tolist()
+        ]
+
     def reset(self) -> None:
         super().reset()
         self._integral = np.zeros((len(self.config.controlled_nodes), 3))
         self._pending = np.zeros_like(self._integral)
 
-    def node_force_commands(self, P, measured, reference, dt):
-        out = np.empty((len(self._nodes), 3))
-        limit = self.config.integral_limit
-        for row, (name, k) in enumerate(
-            zip(self.config.controlled_nodes, self._nodes, strict=True)
-        ):
-            error = np.asarray(reference.positions[name], float) - P[k]
-            self._pending[row] = np.clip(
-                self._integral[row] + self.config.k_int @ error * dt, -limit, limit
-            )
-            out[row] = (
-                commanded_node_force(
-                    reference.forces.get(name, np.zeros(3)),
-                    reference.positions[name],
-                    P[k],
-                    self.config.k_pos,
-                )
-                + self._integral[row]
-            )
-        return out
+    def node_force_commands(self, P, measured, P_des, F_des, dt):
+        if self.config.k_int.any():  # (off by default: the integral stays zero)
+            limit = self.config.integral_limit
+            step = np.dot(P_des - P, self.config.k_int.T) * dt  # k_int (P_des − P) dt
+            self._pending = np.minimum(np.maximum(self._integral + step, -limit), limit)
+        return commanded_node_force(F_des, P_des, P, self.config.k_pos) + self._integral
 
     def after_step(self, scale: float) -> None:
         # Anti-windup: the integral only advances while no member is at its limit.
         if scale >= 1.0:
             self._integral = self._pending.copy()
 
-    def distribute(self, F_cmd, P):
-        W = self._W[self._nodes] if self.config.weight_compensation else np.zeros_like(F_cmd)
-        members = self._force_members
-        column = {int(i): c for c, i in enumerate(members)}
-        B = np.zeros((3 * len(self._nodes), members.size))
-        for row, k in enumerate(self._nodes):
-            local, JkT = member_directions_at(self.truss, k, P)
-            B[3 * row : 3 * row + 3, [column[int(i)] for i in local]] = JkT
-        b = (F_cmd - W).reshape(-1)
+    def distribute(self, F_cmd, pose):
+        self._check_members()
+        B = pose.statics.matrix
         eps = BOUNDED_LSQ_REGULARISATION
-        A = np.vstack([B, eps * np.eye(members.size)])
-        target = np.concatenate([b, np.zeros(members.size)])
-        lo, hi = self.truss.force_limits[members].T
-        solution = lsq_linear(A, target, bounds=(lo, hi), method="bvls")
-        forces = np.clip(solution.x, lo, hi)
-        if not (np.isclose(forces, lo) | np.isclose(forces, hi)).any():
-            return members, forces, 1.0
+        unconstrained = pose.extra.get(self.name)  # the solution operator, once per pose
+        if unconstrained is None:
+            unconstrained = pose.extra[self.name] = regularised_pseudo_inverse(B, eps)
+        b = (F_cmd - self._compensated).reshape(-1)
+        lo, hi = self._force_limits.T
+        forces = bounded_least_squares(B, b, lo, hi, eps, unconstrained)
+        if not any(
+            f <= low or f >= high
+            for f, (low, high) in zip(forces.tolist(), self._near_limits, strict=True)
+        ):
+            return self._force_members, forces, 1.0
         # At a limit: report the fraction of the command along itself that is met.
         achieved = float(b @ (B @ forces)) / max(float(b @ b), 1e-12)
-        return members, forces, float(np.clip(achieved, 0.0, 1.0 - 1e-9))
+        return self._force_members, forces, float(np.clip(achieved, 0.0, 1.0 - 1e-9))
 
-    def member_rates(self, P: np.ndarray, reference: Reference) -> np.ndarray:
+    def member_rates(self, pose, reference: Reference) -> np.ndarray:
         if not self.config.velocity_feedforward or not reference.velocities:
-            return np.zeros(self._force_members.size)
-        V = np.zeros_like(P)
+            return self._no_rates
+        V = np.zeros(3 * self.truss.num_nodes)
         for name, v in reference.velocities.items():
-            V[self.truss.node_index(name)] = v
-        a, b = self.truss.member_nodes[self._force_members].T
-        d = P[a] - P[b]
-        u = d / np.linalg.norm(d, axis=1, keepdims=True)
-        return np.einsum("ij,ij->i", u, V[a] - V[b])  # rows of J Ṗ_des
+            k = self.truss.node_index(name)
+            V[3 * k : 3 * k + 3] = v
+        J = pose.extra.get("rates")  # the force-controlled members' rows of J, once per pose
+        if J is None:
+            self._check_members()
+            J = pose.extra["rates"] = pose.statics.rigidity_rows()
+        return J @ V  # eq. (3): L̇_des = J Ṗ_des
 
     @staticmethod
     def module_settings() -> dict[str, object]:

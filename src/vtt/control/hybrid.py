@@ -22,12 +22,23 @@ from vtt.errors import ControlError, VttError
 from vtt.signals import Command, MemberCommand, Observation
 from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
 from vtt.truss.model import Truss
-from vtt.truss.statics import controlled_member_forces, node_forces, weight_vector
+from vtt.truss.statics import NodeStatics, weight_vector
 
 #: Tolerance of the controller's forward kinematics [m RMS]: the tooth count
 #: quantises lengths to about a millimetre, so measured lengths of an
 #: over-constrained truss never agree exactly; 5 mm RMS flags real trouble only.
 FK_TOLERANCE = 5e-3
+
+#: The controller's forward kinematics stops after a step below this [m]. The
+#: tooth count resolves 0.17 mm; Gauss–Newton's error after a step s is of order
+#: s²/l, so on a determinate truss the pose is then exact to ~1e-14 m, at two or
+#: three steps per tick instead of iterating down to round-off. (On an
+#: over-constrained one no pose meets the counted lengths, and the least-squares
+#: pose is flat to about 1e-10 m whatever the stopping rule.)
+FK_STEP_TOLERANCE = 1e-7
+
+_ZERO = np.zeros(3)
+_ZERO.setflags(write=False)
 
 
 def commanded_node_force(
@@ -43,10 +54,11 @@ def commanded_node_force(
         desired_position: P_des [m].
         current_position: P_curr [m].
         k_pos: Stiffness gain, 3×3 [N/m].
+
+    Each argument but ``k_pos`` is one node's 3-vector or a stack of them, (n, 3).
     """
-    return np.asarray(desired_force, float) + k_pos @ (
-        np.asarray(desired_position, float) - np.asarray(current_position, float)
-    )
+    error = np.asarray(desired_position, float) - np.asarray(current_position, float)
+    return np.asarray(desired_force, float) + np.dot(error, k_pos.T)  # k_pos @ error, each row
 
 
 def scale_into_limits(forces: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, float]:
@@ -56,16 +68,47 @@ def scale_into_limits(forces: np.ndarray, limits: np.ndarray) -> tuple[np.ndarra
     every member inside its limits. Because the node forces are linear in the
     member forces, this keeps the direction of every commanded node force and
     only shortens it. Limits that exclude zero cannot be met by scaling; those
-    members are clipped. Returns the forces and s.
+    members are clipped. Returns the forces (``forces`` itself when all are
+    inside) and s.
     """
-    lo, hi = limits[:, 0], limits[:, 1]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_hi = np.where(forces > hi, hi / forces, 1.0)
-        s_lo = np.where(forces < lo, lo / forces, 1.0)
-    candidates = np.concatenate([s_hi, s_lo])
-    candidates = candidates[(candidates >= 0) & np.isfinite(candidates)]
-    s = float(min(1.0, candidates.min())) if candidates.size else 1.0
-    return np.clip(forces * s, lo, hi), s
+    s, inside = 1.0, True
+    for force, (lo, hi) in zip(forces.tolist(), limits.tolist(), strict=True):
+        if lo <= force <= hi:
+            continue
+        inside = False
+        bound = hi if force > hi else lo
+        factor = bound / force if force else math.inf  # scaling cannot move a zero force
+        if 0.0 <= factor < s:  # a negative factor would flip the sign: clipped instead
+            s = factor
+    if inside:
+        return forces, 1.0
+    return np.clip(forces * s, limits[:, 0], limits[:, 1]), s
+
+
+class _Pose:
+    """What the controller derives from one set of measured lengths.
+
+    The forward kinematics, the controlled nodes' positions and their statics at
+    that pose (built when first needed); subclasses keep their own per-pose
+    values in ``extra``.
+    """
+
+    __slots__ = ("lengths", "fk", "controlled", "_truss", "_nodes", "_statics", "extra")
+
+    def __init__(self, lengths: list[float], fk, truss: Truss, nodes: list[int]) -> None:
+        self.lengths = lengths
+        self.fk = fk
+        self.controlled = fk.positions[nodes]
+        self._truss = truss
+        self._nodes = nodes
+        self._statics: NodeStatics | None = None
+        self.extra: dict[str, object] = {}
+
+    @property
+    def statics(self) -> NodeStatics:
+        if self._statics is None:
+            self._statics = NodeStatics(self._truss, self._nodes, self.fk.positions)
+        return self._statics
 
 
 class TrussController:
@@ -87,127 +130,163 @@ class TrussController:
         self.truss = truss
         self.config = config
         self._nodes = [truss.node_index(n) for n in config.controlled_nodes]
+        at_nodes = sorted({i for k in self._nodes for i in truss.members_at(k)})
         if config.force_members is None:
-            at_nodes = sorted({i for k in self._nodes for i in truss.members_at(k)})
+            forced = at_nodes
         else:
-            at_nodes = sorted(truss.member_index(m) for m in config.force_members)
-        self._force_members = np.array(at_nodes, dtype=np.intp)
-        forced = set(at_nodes)  # every other member holds a length
+            forced = sorted(truss.member_index(m) for m in config.force_members)
+        self._force_members = np.array(forced, dtype=np.intp)
+        # eq. (5) gives forces to the members at the controlled nodes: they must be these
+        self._members_match = forced == at_nodes
+        self._force_names = [truss.member_names[i] for i in forced]
+        self._force_limits = truss.force_limits[self._force_members]
+        self._at_nodes = np.zeros(truss.num_members, dtype=bool)
+        self._at_nodes[at_nodes] = True
+        # every other member holds a length
         self._held_members = [(i, m) for i, m in enumerate(truss.member_names) if i not in forced]
-        self._W = weight_vector(truss).reshape(-1, 3)
+        weights = weight_vector(truss).reshape(-1, 3)[self._nodes]
+        self._weights = weights  # W_k of the controlled nodes, in eq. (4) [N]
+        self._compensated = weights if config.weight_compensation else np.zeros_like(weights)
+        self._no_rates = np.zeros(self._force_members.size)
         self.reset()
 
     def reset(self) -> None:
         """Forget the state of the previous run (warm start, held lengths, integrators)."""
         self._P = np.array(self.truss.positions, dtype=float)
+        self._pose: _Pose | None = None
         self._hold_lengths: np.ndarray | None = None
+        self._hold_commands: dict[str, MemberCommand] = {}
         self._last: Command | None = None
 
     # --- hooks ------------------------------------------------------------------------------
     def node_force_commands(
-        self, P: np.ndarray, measured: np.ndarray, reference: Reference, dt: float
+        self, P: np.ndarray, measured: np.ndarray, P_des: np.ndarray, F_des: np.ndarray, dt: float
     ) -> np.ndarray:
-        """Commanded force of each controlled node, shape (n, 3) [N]: eq. (6)."""
-        out = np.empty((len(self._nodes), 3))
-        for row, (name, k) in enumerate(
-            zip(self.config.controlled_nodes, self._nodes, strict=True)
-        ):
-            out[row] = commanded_node_force(
-                reference.forces.get(name, np.zeros(3)),
-                reference.positions[name],
-                P[k],
-                self.config.k_pos,
-            )
-        return out
+        """Commanded force of each controlled node, shape (n, 3) [N]: eq. (6).
 
-    def distribute(self, F_cmd: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        ``P``: the controlled nodes' positions, ``measured``: their forces (eq. 4),
+        ``P_des``, ``F_des``: their reference, each (n, 3) [m, N].
+        """
+        return commanded_node_force(F_des, P_des, P, self.config.k_pos)
+
+    def distribute(self, F_cmd: np.ndarray, pose: _Pose) -> tuple[np.ndarray, np.ndarray, float]:
         """Member forces for the commanded node forces: eq. (5), then the limit rule.
 
         Returns (member indices, forces [N], scale factor applied).
         """
-        W = self._W[self._nodes] if self.config.weight_compensation else np.zeros_like(F_cmd)
-        members, forces = controlled_member_forces(
-            self.truss, self._nodes, F_cmd, weights=W, positions=P
-        )
-        self._check_members(members)
-        forces, scale = scale_into_limits(forces, self.truss.force_limits[members])
-        return members, forces, scale
+        self._check_members()
+        forces = pose.statics.member_forces(F_cmd, self._compensated)
+        forces, scale = scale_into_limits(forces, self._force_limits)
+        return self._force_members, forces, scale
 
-    def member_rates(self, P: np.ndarray, reference: Reference) -> np.ndarray:
+    def member_rates(self, pose: _Pose, reference: Reference) -> np.ndarray:
         """Feed-forward extension rates of the force-controlled members [m/s] (none here)."""
-        return np.zeros(self._force_members.size)
+        return self._no_rates
 
     # --- the tick ---------------------------------------------------------------------------
     def step(self, observation: Observation, reference: Reference, dt: float) -> Command:
         """One control tick: module states and reference in, member commands out."""
-        lengths, forces = self._measurements(observation)
-        if lengths is None or not isinstance(reference, Reference) or not reference.is_finite():
+        measurements = self._measurements(observation)
+        if (
+            measurements is None
+            or not isinstance(reference, Reference)
+            or not reference.is_finite()
+        ):
             return self._hold("invalid observation or reference")
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             return self._hold(f"invalid dt {dt!r}")
         missing = [n for n in self.config.controlled_nodes if n not in reference.positions]
         if missing:
             return self._hold(f"reference has no position for {missing}")
+        lengths, forces = measurements
         try:
-            fk = forward_kinematics(self.truss, lengths, guess=self._P, tolerance=FK_TOLERANCE)
+            pose = self._pose_of(lengths)
         except VttError as exc:  # unreachable lengths, a mechanism, a bad length
             return self._hold(f"forward kinematics failed: {exc}")
-        P = fk.positions
+        P = pose.fk.positions
         self._P = P
         if self._hold_lengths is None:
-            self._hold_lengths = lengths.copy()
+            self._hold_lengths = np.array(lengths)
+            self._hold_commands = {
+                name: MemberCommand.length_mode(self._hold_lengths[i])
+                for i, name in self._held_members
+            }
         if reference.length_control:
-            return self._remember(self._length_command(P, reference), P, fk.residual)
-        measured = node_forces(self.truss, forces, positions=P).reshape(-1, 3)[self._nodes]
-        F_cmd = self.node_force_commands(P, measured, reference, dt)
-        members, member_forces, scale = self.distribute(F_cmd, P)
-        rates = self.member_rates(P, reference)
+            return self._remember(self._length_command(P, reference), P, pose.fk.residual)
+        statics = pose.statics
+        measured = statics.node_forces(forces[statics.members], self._weights)
+        nodes = self.config.controlled_nodes
+        P_des = np.array([reference.positions[n] for n in nodes], dtype=float)
+        F_des = np.array([reference.forces.get(n, _ZERO) for n in nodes], dtype=float)
+        F_cmd = self.node_force_commands(pose.controlled, measured, P_des, F_des, dt)
+        members, member_forces, scale = self.distribute(F_cmd, pose)
+        rates = self.member_rates(pose, reference)
         commands = self._length_targets(reference)
-        names = self.truss.member_names
-        for j, (i, f) in enumerate(zip(members, member_forces, strict=True)):
-            commands[names[i]] = MemberCommand.force_mode(f, rate=float(rates[j]))
+        forced = MemberCommand.force_modes(member_forces.tolist(), rates.tolist())
+        commands.update(zip(self._force_names, forced, strict=True))
         saturated: tuple[str, ...] = ()
         if scale < 1.0:
             limits = self.truss.force_limits[members]
             hit = np.isclose(member_forces, limits[:, 0]) | np.isclose(member_forces, limits[:, 1])
-            saturated = tuple(names[i] for i in members[hit])
+            saturated = tuple(self.truss.member_names[i] for i in members[hit])
         info = {
             "node_positions": P.copy(),
-            "fk_residual": fk.residual,
+            "fk_residual": pose.fk.residual,
             "F_cmd": F_cmd,
             "F_meas": measured,
-            "P_des": np.array([reference.positions[n] for n in self.config.controlled_nodes]),
-            "F_des": np.array(
-                [reference.forces.get(n, np.zeros(3)) for n in self.config.controlled_nodes]
-            ),
+            "P_des": P_des,
+            "F_des": F_des,
             "force_scale": scale,
         }
         self.after_step(scale)
-        return self._remember(Command(commands, saturated, True, info), P, fk.residual)
+        return self._remember(Command(commands, saturated, True, info), P, pose.fk.residual)
 
     def after_step(self, scale: float) -> None:
         """Hook run after a valid tick with the limit scale applied (integrator anti-windup)."""
 
     # --- helpers ----------------------------------------------------------------------------
-    def _check_members(self, members: np.ndarray) -> None:
-        if not np.array_equal(members, self._force_members):
+    def _pose_of(self, lengths: list[float]) -> _Pose:
+        """Forward kinematics of the measured lengths, warm-started at the last pose.
+
+        Lengths come from counting band teeth: at rest, and in most ticks of a slow
+        move, none of them changes, and then the pose (and everything derived from
+        it) is the last one, without a solve.
+        """
+        pose = self._pose
+        if pose is not None and lengths == pose.lengths:
+            return pose
+        fk = forward_kinematics(
+            self.truss,
+            np.array(lengths),
+            guess=self._P,
+            tolerance=FK_TOLERANCE,
+            step_tolerance=FK_STEP_TOLERANCE,
+        )
+        self._pose = _Pose(lengths, fk, self.truss, self._nodes)
+        return self._pose
+
+    def _check_members(self) -> None:
+        if not self._members_match:
             raise ControlError(
                 "the controlled nodes' members differ from the force-controlled members; "
                 "set force_members to the members at the controlled nodes"
             )
 
-    def _measurements(self, obs: Observation) -> tuple[np.ndarray | None, np.ndarray]:
+    def _measurements(self, obs: Observation) -> tuple[list[float], np.ndarray] | None:
+        """Measured lengths [m] (a list) and forces [N] of every member; None if unusable."""
         try:
-            states = [obs.modules[m] for m in self.truss.member_names]
-            lengths = np.array([s.length for s in states], dtype=float)
-            forces = np.array([s.force for s in states], dtype=float)
+            states = list(map(obs.modules.__getitem__, self.truss.member_names))
+            lengths = [s.length for s in states]
+            forces = [s.force for s in states]
+            if not (all(map(math.isfinite, lengths)) and all(map(math.isfinite, forces))):
+                return None
+            return lengths, np.array(forces, dtype=float)
         except (KeyError, AttributeError, TypeError, ValueError):
-            return None, np.zeros(0)
-        if not (np.isfinite(lengths).all() and np.isfinite(forces).all()):
-            return None, forces
-        return lengths, forces
+            return None
 
     def _length_targets(self, reference: Reference) -> dict[str, MemberCommand]:
+        if not reference.lengths:
+            return dict(self._hold_commands)
         assert self._hold_lengths is not None
         commands = {}
         for i, name in self._held_members:
@@ -229,15 +308,12 @@ class TrussController:
             target[k] = reference.positions[name]
         lengths = lengths_from_positions(self.truss, target)
         lengths = np.clip(lengths, self.truss.length_limits[:, 0], self.truss.length_limits[:, 1])
-        at_nodes = {i for k in self._nodes for i in self.truss.members_at(k)}
-        for i in range(self.truss.num_members):
-            if i not in at_nodes:
-                lengths[i] = self._hold_lengths[i]
+        lengths = np.where(self._at_nodes, lengths, self._hold_lengths)
         for name, value in reference.lengths.items():
             lengths[self.truss.member_index(name)] = value
         commands = {
-            m: MemberCommand.length_mode(float(v))
-            for m, v in zip(self.truss.member_names, lengths, strict=True)
+            m: MemberCommand.length_mode(v)
+            for m, v in zip(self.truss.member_names, lengths.tolist(), strict=True)
         }
         return Command(commands, (), True, {"node_positions": P.copy()})
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 
@@ -32,10 +33,14 @@ class Reference:
 
     def is_finite(self) -> bool:
         """False when any number in the reference is NaN or infinite."""
+        values = [*self.positions.values(), *self.forces.values(), *self.velocities.values()]
         try:
-            values = [*self.positions.values(), *self.forces.values(), *self.velocities.values()]
-            arrays = [np.asarray(v, dtype=float) for v in values]
-            lengths = np.asarray(list(self.lengths.values()), dtype=float)
+            try:  # one array when the vectors have one shape, as 3-vectors do
+                numbers = np.array(values, dtype=float).ravel().tolist()
+            except ValueError:  # else one array each
+                numbers = [x for v in values for x in np.asarray(v, dtype=float).ravel().tolist()]
+            if self.lengths:
+                numbers += np.array(list(self.lengths.values()), dtype=float).ravel().tolist()
         except (TypeError, ValueError):
             return False
-        return all(np.isfinite(a).all() for a in arrays) and bool(np.isfinite(lengths).all())
+        return all(map(math.isfinite, numbers))  # for a dozen numbers, faster than np.isfinite
