@@ -250,3 +250,39 @@ def test_trajectory_arrays_are_read_only():
 def test_bad_input_raises_a_control_error_saying_what_is_valid(build, message):
     with pytest.raises(ControlError, match=message):
         build()
+
+
+ONE_TIME_CASES = {
+    **{name: paper_trajectory(name, START) for name in NAMES},
+    "minimum_jerk": MinimumJerk(START, START + 0.3, 7.0),
+    "minimum_jerk_scalar": MinimumJerk(2.0, -1.0, 3.0),
+    "linear": Linear(START, START - 0.2, 4.0),
+    "line_constant_speed": LinearBackAndForth(START, "y", 0.3, period=9.0, smooth=False),
+    "force_ramp": ForceRamp(60.0, 5.0, rate=10.0),
+    "force_ramp_down": ForceRamp(-20.0, 2.0, rate=4.0, start=10.0, direction=(1.0, 0.0, 1.0)),
+    "constant": Constant(START, 5.0),
+    "piecewise": Piecewise(
+        [MinimumJerk(0.0, 1.0, 2.0), Constant(1.0, 3.0), Linear(1.0, -1.0, 1.0)]
+    ),
+    "circle_without_ramps": Circle(START, 0.1, "xz", 6.0, cycles=1.5, ramp_time=0.0),
+}
+
+
+@pytest.mark.parametrize("name", list(ONE_TIME_CASES))
+def test_a_trajectory_at_one_time_equals_it_sampled_over_an_array(name):
+    # A runner asks for one time per tick: that path computes with scalar arithmetic and
+    # must give what the vectorised evaluation gives, at the ends, the joints between
+    # segments and outside the time span too.
+    trajectory = ONE_TIME_CASES[name]
+    T = trajectory.duration
+    times = np.concatenate([[-1.0, 0.0, T, T + 2.0], np.linspace(0.0, T, 397)])
+    if isinstance(trajectory, (Piecewise, LinearBackAndForth)):
+        path = trajectory if isinstance(trajectory, Piecewise) else trajectory.path
+        times = np.concatenate([times, path.starts, np.nextafter(path.starts, -np.inf)])
+    for method in (trajectory.position, trajectory.velocity, trajectory.acceleration):
+        sampled = method(times)
+        for t, expected in zip(times.tolist(), sampled, strict=True):
+            one = method(t)
+            assert one.shape == expected.shape and one.flags.writeable
+            np.testing.assert_allclose(one, expected, rtol=1e-12, atol=1e-12)
+    assert np.array_equal(trajectory.position(2), trajectory.position(np.array(2.0)))

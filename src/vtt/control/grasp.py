@@ -111,6 +111,8 @@ class GraspReference:
     force: Trajectory | Array
     object_mass: float = 0.0
     support: np.ndarray = field(init=False, repr=False)
+    _half: np.ndarray = field(init=False, repr=False)  # (w/2) ê [m]
+    _squeeze: np.ndarray = field(init=False, repr=False)  # g1's squeeze per newton of F: ê/2
 
     def __post_init__(self) -> None:
         if not (isinstance(self.g1, str) and isinstance(self.g2, str)) or self.g1 == self.g2:
@@ -124,6 +126,8 @@ class GraspReference:
         support = np.array([0.0, 0.0, 0.5 * mass * GRAVITY])
         support.setflags(write=False)
         object.__setattr__(self, "support", support)
+        object.__setattr__(self, "_half", 0.5 * self.width * self.axis)
+        object.__setattr__(self, "_squeeze", squeeze_forces(1.0, self.axis)[0])
 
     @property
     def nodes(self) -> tuple[str, str]:
@@ -131,10 +135,10 @@ class GraspReference:
 
     def at(self, t: float) -> tuple[Mapping[str, np.ndarray], Mapping[str, np.ndarray]]:
         """``(P_des, F_des)`` at time ``t`` [s]: node name → position [m], force [N]."""
-        c = self.center.position(float(t))
-        half = 0.5 * self.width * self.axis
-        f_g1, f_g2 = squeeze_forces(float(self.force.position(float(t))), self.axis)
+        t = float(t)
+        c = self.center.position(t)
+        squeeze = float(self.force.position(t)) * self._squeeze  # (F/2) ê, as squeeze_forces
         return (
-            {self.g1: c - half, self.g2: c + half},
-            {self.g1: f_g1 + self.support, self.g2: f_g2 + self.support},
+            {self.g1: c - self._half, self.g2: c + self._half},
+            {self.g1: self.support + squeeze, self.g2: self.support - squeeze},
         )

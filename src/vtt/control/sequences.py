@@ -24,6 +24,7 @@ The paper's octahedron transfer is :func:`octahedron_transfer`.
 
 from __future__ import annotations
 
+import bisect
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, dataclass, field, fields
@@ -228,6 +229,7 @@ class TaskSequence:
     object_trajectory: Piecewise = field(init=False, repr=False)
     force_trajectory: Piecewise = field(init=False, repr=False)
     starts: np.ndarray = field(init=False, repr=False)
+    _bounds: tuple[list[float], list[float]] = field(init=False, repr=False)  # starts, durations
 
     def __post_init__(self) -> None:
         phases = tuple(self.phases)
@@ -267,6 +269,7 @@ class TaskSequence:
         starts = np.concatenate([[0.0], np.cumsum(durations)])
         starts.setflags(write=False)
         object.__setattr__(self, "starts", starts)
+        object.__setattr__(self, "_bounds", (starts.tolist(), np.diff(starts).tolist()))
 
     @property
     def duration(self) -> float:
@@ -287,12 +290,13 @@ class TaskSequence:
         """
         if not math.isfinite(t):
             raise ControlError(f"time must be finite, got {t!r}")
-        t = min(max(float(t), 0.0), self.duration)
-        index = int(np.searchsorted(self.starts[1:], t, side="right"))
+        starts, durations = self._bounds
+        t = min(max(float(t), 0.0), starts[-1])
+        index = bisect.bisect_right(starts, t, 1) - 1  # the phases that started by t
         index = min(index, len(self.phases) - 1)
-        while index > 0 and self.durations[index] == 0.0:  # the end: last phase with a duration
+        while index > 0 and durations[index] == 0.0:  # the end: last phase with a duration
             index -= 1
-        return index, self.phases[index], t - float(self.starts[index])
+        return index, self.phases[index], t - starts[index]
 
     def reference(self, t: float) -> TaskReference:
         """Phase, object-centre reference [m] and grasp-force set point [N] at ``t`` [s]."""

@@ -16,6 +16,7 @@ The paper's double-tetrahedron trajectories (its Tables 1-2) come from
 
 from __future__ import annotations
 
+import bisect
 import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
@@ -104,6 +105,15 @@ class Trajectory(ABC):
     def _derivative(self, t: np.ndarray, order: int) -> np.ndarray:
         """The ``order``-th time derivative at 1-D times inside ``[0, duration]``."""
 
+    def _at(self, t: float, order: int) -> np.ndarray:
+        """:meth:`_derivative` at one time inside ``[0, duration]``, shape :attr:`shape`.
+
+        The trajectories a runner samples every tick compute it with scalar
+        arithmetic, a few times faster than arrays of one element (and tested
+        against :meth:`_derivative`).
+        """
+        return self._derivative(np.array([t]), order)[0]
+
     def position(self, t: float | np.ndarray) -> np.ndarray:
         """Value at ``t`` [s] (m for a point, N for a force)."""
         return self._evaluate(t, 0)
@@ -117,6 +127,13 @@ class Trajectory(ABC):
         return self._evaluate(t, 2)
 
     def _evaluate(self, t: float | np.ndarray, order: int) -> np.ndarray:
+        if isinstance(t, (float, int)):  # one time, as a runner asks once per tick
+            t = float(t)
+            if not math.isfinite(t):
+                raise ControlError(f"trajectory times must be finite, got {t!r}")
+            if order > 0 and not 0.0 <= t <= self.duration:
+                return np.zeros(self.shape)
+            return self._at(min(max(t, 0.0), self.duration), order)
         times = np.asarray(t, dtype=float)
         flat = times.ravel()
         if not np.all(np.isfinite(flat)):
@@ -146,8 +163,8 @@ def minimum_jerk_profile(tau: np.ndarray, order: int) -> np.ndarray:
 def linear_profile(tau: np.ndarray, order: int) -> np.ndarray:
     """Constant speed ``s = tau`` (jumps in velocity at both ends)."""
     if order == 0:
-        return np.array(tau, dtype=float)
-    return np.full_like(tau, 1.0 if order == 1 else 0.0, dtype=float)
+        return tau + 0.0  # a copy, of an array or a number
+    return 0.0 * tau + (1.0 if order == 1 else 0.0)
 
 
 def cruise_profile(tau: np.ndarray, order: int, ramp_fraction: float) -> np.ndarray:
@@ -161,6 +178,24 @@ def cruise_profile(tau: np.ndarray, order: int, ramp_fraction: float) -> np.ndar
     if not 0.0 <= rho <= 0.5:
         raise ControlError(f"ramp fraction must be in [0, 0.5], got {rho}")
     cruise = 1.0 / (1.0 - rho)
+    if isinstance(tau, float):  # one time: the same by branches, without arrays
+        mirrored = tau > 0.5
+        u = 1.0 - tau if mirrored else tau
+        phase = math.pi * u / (rho if rho > 0 else 1.0)
+        if order == 0:
+            if u < rho:
+                out = cruise * (u / 2.0 - rho / (2.0 * math.pi) * math.sin(phase))
+            else:
+                out = cruise * (u - rho / 2.0)
+            return 1.0 - out if mirrored else out
+        if order == 1:
+            return cruise * (1.0 - math.cos(phase)) / 2.0 if u < rho else cruise
+        out = (
+            cruise * math.pi / (2.0 * (rho if rho > 0 else 1.0)) * math.sin(phase)
+            if u < rho
+            else 0.0
+        )
+        return -out if mirrored else out
     mirrored = tau > 0.5
     u = np.where(mirrored, 1.0 - tau, tau)  # the ramp-down is the ramp-up mirrored
     in_ramp = u < rho
@@ -197,6 +232,9 @@ class Constant(Trajectory):
     def _derivative(self, t: np.ndarray, order: int) -> np.ndarray:
         sample = self.value if order == 0 else np.zeros_like(self.value)
         return np.broadcast_to(sample, t.shape + self.shape)
+
+    def _at(self, t: float, order: int) -> np.ndarray:
+        return self.value.copy() if order == 0 else np.zeros(self.shape)
 
 
 @dataclass(frozen=True, eq=False)
@@ -253,6 +291,15 @@ class ForceRamp(Trajectory):
             out = np.zeros_like(t)
         return out if self.direction is None else out[:, None] * self.direction
 
+    def _at(self, t: float, order: int) -> np.ndarray:
+        slope = math.copysign(self.rate, self.hold_value - self.start)
+        ramping = t < self.ramp_time
+        if order == 0:
+            value = self.start + slope * t if ramping else self.hold_value
+        else:
+            value = slope if ramping and order == 1 else 0.0
+        return np.array(value) if self.direction is None else value * self.direction
+
 
 @dataclass(frozen=True, eq=False)
 class _Segment(Trajectory):
@@ -284,6 +331,11 @@ class _Segment(Trajectory):
         offset = s[:, None] * delta if self.shape else s * delta
         return offset + self.start if order == 0 else offset
 
+    def _at(self, t: float, order: int) -> np.ndarray:
+        s = float(self._profile(t / self.duration, order)) / self.duration**order
+        offset = s * (self.goal - self.start)
+        return np.asarray(offset + self.start if order == 0 else offset)  # 0-d stays an array
+
 
 class MinimumJerk(_Segment):
     """The quintic minimum-jerk segment: at rest (zero velocity and acceleration) at both ends.
@@ -311,6 +363,7 @@ class Piecewise(Trajectory):
     segments: tuple[Trajectory, ...]
     duration: float = field(init=False)
     starts: np.ndarray = field(init=False, repr=False)
+    _start_list: list[float] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         segments = tuple(self.segments)
@@ -337,6 +390,7 @@ class Piecewise(Trajectory):
         durations = np.array([s.duration for s in timed])
         object.__setattr__(self, "segments", timed)
         object.__setattr__(self, "starts", _readonly(np.concatenate([[0.0], np.cumsum(durations)])))
+        object.__setattr__(self, "_start_list", self.starts.tolist())
         object.__setattr__(self, "duration", float(self.starts[-1]))
 
     @property
@@ -355,6 +409,11 @@ class Piecewise(Trajectory):
             mask = index == i
             out[mask] = self.segments[i]._evaluate(t[mask] - self.starts[i], order)
         return out
+
+    def _at(self, t: float, order: int) -> np.ndarray:
+        starts = self._start_list
+        i = bisect.bisect_right(starts, t, 1, len(starts) - 1) - 1  # as segment_index does
+        return self.segments[i]._evaluate(t - starts[i], order)
 
 
 def _circle_basis(plane: str | Sequence[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -410,6 +469,7 @@ class Circle(Trajectory):
     duration: float = field(init=False)
     basis: tuple[np.ndarray, np.ndarray] = field(init=False, repr=False)
     normal: np.ndarray = field(init=False, repr=False)
+    _plane: np.ndarray = field(init=False, repr=False)  # the rows u and v
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", _point(self.center, "circle centre"))
@@ -429,6 +489,7 @@ class Circle(Trajectory):
             object.__setattr__(self, "plane", tuple(float(c) for c in _point(self.plane, "plane")))
         u, v, normal = _circle_basis(self.plane)
         object.__setattr__(self, "basis", (_readonly(u), _readonly(v)))
+        object.__setattr__(self, "_plane", _readonly(np.array([u, v], dtype=float)))
         object.__setattr__(self, "normal", _readonly(normal))
         object.__setattr__(self, "duration", self.cycles * self.period + ramp)
 
@@ -458,6 +519,27 @@ class Circle(Trajectory):
         if order == 1:
             return self.radius * angle(1) * tangent
         return self.radius * (angle(2) * tangent - angle(1) ** 2 * radial)
+
+    def _at(self, t: float, order: int) -> np.ndarray:
+        sweep = 2.0 * math.pi * self.cycles
+        rho = (self.duration - self.cycles * self.period) / self.duration
+        tau = t / self.duration
+
+        def angle(k: int) -> float:
+            return sweep * cruise_profile(tau, k, rho) / self.duration**k
+
+        theta = self.start_phase + angle(0)
+        c, s = math.cos(theta), math.sin(theta)
+        if order == 0:  # (radial, tangent) components in the plane's (u, v) basis
+            uv = (self.radius * c, self.radius * s)
+        elif order == 1:
+            w = self.radius * angle(1)
+            uv = (-w * s, w * c)
+        else:
+            a, w2 = self.radius * angle(2), self.radius * angle(1) ** 2
+            uv = (-a * s - w2 * c, a * c - w2 * s)
+        out = np.dot(uv, self._plane)
+        return out + self.center if order == 0 else out
 
 
 @dataclass(frozen=True, eq=False)
@@ -524,6 +606,9 @@ class LinearBackAndForth(Trajectory):
 
     def _derivative(self, t: np.ndarray, order: int) -> np.ndarray:
         return self.path._derivative(t, order)
+
+    def _at(self, t: float, order: int) -> np.ndarray:
+        return self.path._at(t, order)
 
 
 # --- the paper's double-tetrahedron trajectories ------------------------------------------------

@@ -210,13 +210,13 @@ def opening(seq: TaskSequence, t: float) -> float:
     :data:`CLOSING_TIME` of a later move); opening over the hold after each release.
     """
     index, phase, tau = seq.phase_at(t)
-    duration = float(seq.durations[index])
+    duration = float(seq.starts[index + 1] - seq.starts[index])
     if isinstance(phase, MoveToPose):
         window = duration if index == 0 else min(CLOSING_TIME, duration)
-        s = minimum_jerk_profile(np.clip((tau - (duration - window)) / window, 0, 1), 0)
-        return OPENING * (1.0 - float(s))
+        s = minimum_jerk_profile(min(max((tau - (duration - window)) / window, 0.0), 1.0), 0)
+        return OPENING * (1.0 - s)
     if isinstance(phase, Hold) and index > 0 and isinstance(seq.phases[index - 1], Release):
-        return OPENING * float(minimum_jerk_profile(np.clip(tau / duration, 0, 1), 0))
+        return OPENING * minimum_jerk_profile(min(max(tau / duration, 0.0), 1.0), 0)
     return 0.0
 
 
@@ -229,17 +229,20 @@ class TransferReference:
         self.nodes = GRASP_NODES[CONFIGURATION]
         #: Carrying feed-forward per node while a box is carried [N] (see carried_mass).
         self.support = np.array([0.0, 0.0, 0.5 * object_mass * GRAVITY])
+        self._squeeze = squeeze_forces(1.0, self.axis)[0]  # g0's F_des per newton of grasp
+        self._contact_width = contact_width()
 
     def width(self, t: float) -> float:
         """Distance between the grasp-node centres wanted at ``t`` [m]."""
-        return contact_width() + opening(self.sequence, t)
+        return self._contact_width + opening(self.sequence, t)
 
     def __call__(self, t: float) -> Reference:
         ref = self.sequence.reference(t)
         half = 0.5 * self.width(t) * self.axis
         g0, g1 = self.nodes
         positions = {g0: ref.object_position - half, g1: ref.object_position + half}
-        f0, f1 = squeeze_forces(ref.grasp_force, self.axis)
+        f0 = ref.grasp_force * self._squeeze  # squeeze_forces(ref.grasp_force, self.axis)
+        f1 = -f0
         if carried_box(self.sequence, ref.phase_index) is not None:
             f0, f1 = f0 + self.support, f1 + self.support
         velocity = self.sequence.object_trajectory.velocity(t)
