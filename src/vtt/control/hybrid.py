@@ -142,8 +142,8 @@ class TrussController:
         self._force_limits = truss.force_limits[self._force_members]
         self._at_nodes = np.zeros(truss.num_members, dtype=bool)
         self._at_nodes[at_nodes] = True
-        # every other member holds a length
-        self._held_members = [(i, m) for i, m in enumerate(truss.member_names) if i not in forced]
+        held = set(range(truss.num_members)) - set(forced)  # every other member holds a length
+        self._held_members = [(i, m) for i, m in enumerate(truss.member_names) if i in held]
         weights = weight_vector(truss).reshape(-1, 3)[self._nodes]
         self._weights = weights  # W_k of the controlled nodes, in eq. (4) [N]
         self._compensated = weights if config.weight_compensation else np.zeros_like(weights)
