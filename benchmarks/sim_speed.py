@@ -7,13 +7,14 @@ link; the same run with the controller's commands replayed (the twin alone); and
 table; `--json` prints `{SCENE: {"realtime_factor": x, "bare_physics_realtime_factor":
 y, "twin_realtime_factor": z, ...}}`.
 
-    python benchmarks/sim_speed.py [--json] [--seconds 10]
+    python benchmarks/sim_speed.py [--json] [--seconds 10] [--repeat 3]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import time
 
 import mujoco
@@ -81,30 +82,34 @@ class Replay:
         return next(self._commands)
 
 
-def measure(scene, nodes, reference, seconds: float) -> dict[str, float]:
-    controller = Recorded(make_controller("paper", scene.truss, ControllerConfig(tuple(nodes))))
-    start = time.perf_counter()
-    run(controller, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
-    loop = time.perf_counter() - start
-    # The same run again (same seed, same commands) with the control law replaced by
-    # its recorded output: what the twin itself costs.
-    start = time.perf_counter()
-    run(Replay(controller.commands), SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
-    twin = time.perf_counter() - start
-    model = build_model(scene)
-    data = mujoco.MjData(model)
-    reset(model, data, scene)
-    steps = round(seconds / scene.timestep)
-    start = time.perf_counter()
-    mujoco.mj_step(model, data, steps)
-    bare = time.perf_counter() - start
+def measure(scene, nodes, reference, seconds: float, repeat: int) -> dict[str, float]:
+    """Best of ``repeat`` runs of each: closed loop, twin alone, bare physics [s]."""
+    loop = twin = bare = math.inf
+    for _ in range(repeat):
+        config = ControllerConfig(tuple(nodes))
+        controller = Recorded(make_controller("paper", scene.truss, config))
+        start = time.perf_counter()
+        run(controller, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
+        loop = min(loop, time.perf_counter() - start)
+        # The same run again (same seed, same commands) with the control law replaced by
+        # its recorded output: what the twin itself costs.
+        replay = Replay(controller.commands)
+        start = time.perf_counter()
+        run(replay, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
+        twin = min(twin, time.perf_counter() - start)
+        model = build_model(scene)
+        data = mujoco.MjData(model)
+        reset(model, data, scene)
+        start = time.perf_counter()
+        mujoco.mj_step(model, data, round(seconds / scene.timestep))
+        bare = min(bare, time.perf_counter() - start)
     return {
         "realtime_factor": seconds / loop,
         "twin_realtime_factor": seconds / twin,
         "bare_physics_realtime_factor": seconds / bare,
         "loop_s_per_sim_s": loop / seconds,
         "physics_share": bare / loop,
-        "controller_share": (loop - twin) / loop,
+        "controller_share": max(loop - twin, 0.0) / loop,
     }
 
 
@@ -112,8 +117,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
     parser.add_argument("--seconds", type=float, default=10.0, help="simulated time per scene [s]")
+    parser.add_argument(
+        "--repeat", type=int, default=3, help="runs of each measurement; the best is kept"
+    )
     args = parser.parse_args()
-    results = {name: measure(s, n, r, args.seconds) for name, s, n, r in scenes()}
+    results = {name: measure(s, n, r, args.seconds, args.repeat) for name, s, n, r in scenes()}
     if args.json:
         print(json.dumps(results, indent=2))
         return
