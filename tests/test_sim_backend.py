@@ -171,3 +171,21 @@ def test_stop_reaches_every_module_even_when_the_radio_loses_everything():
     backend.modules[0].command(1, 20.0, 0.0)
     backend.stop()
     assert backend.modules[0].mode == MODE_HOLD
+
+
+def test_joint_friction_grows_with_the_member_load_when_a_coefficient_is_set():
+    """Friction loss = the scene's base + coefficient * |member force| at the period's start."""
+    truss = slider_truss(load_n=150.0)
+    plain = TrussPlant(Scene(truss, member_frictionloss=2.0))
+    loaded = TrussPlant(Scene(truss, member_frictionloss=2.0, member_friction_coefficient=0.1))
+    for plant in (plain, loaded):
+        plant.step(0.5)  # the spring takes the load
+    tendon = loaded.index.member_tendons[0]
+    force = loaded.record()["true_member_forces"][0]
+    assert force > 150.0
+    loaded.step_period()
+    assert loaded.model.tendon_frictionloss[tendon] == pytest.approx(2.0 + 0.1 * abs(force))
+    plain.step_period()
+    assert plain.model.tendon_frictionloss[plain.index.member_tendons[0]] == 2.0
+    with pytest.raises(ValueError, match="member friction coefficient"):
+        Scene(truss, member_friction_coefficient=-0.1)

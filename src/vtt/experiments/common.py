@@ -40,7 +40,7 @@ from typing import Any, Protocol
 
 from vtt.errors import VttError
 from vtt.sim.backend import SimParams
-from vtt.sim.scene import MEMBER_FRICTIONLOSS, TIMESTEP
+from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP
 
 #: Experiment name -> module, imported only when needed so that a missing module
 #: leaves the others runnable.
@@ -198,12 +198,16 @@ class TwinParams(SimParams):
     Attributes:
         member_frictionloss: Friction loss of every member [N] (the spherical
             joints' friction stand-in, ``Scene.member_frictionloss``).
+        member_friction_coefficient: Friction loss per newton of member force [-]
+            (``Scene.member_friction_coefficient``); 0, not identifiable from
+            experiments 1-2 (``benchmarks/joint_friction_study.py`` varies it).
         timestep: Physics timestep of every scene [s] (``Scene.timestep``); not
             fitted: ``benchmarks/timestep_convergence.py`` compares the experiments'
             numbers at several steps.
     """
 
     member_frictionloss: float = MEMBER_FRICTIONLOSS
+    member_friction_coefficient: float = MEMBER_FRICTION_COEFFICIENT
     timestep: float = TIMESTEP
 
 
@@ -212,6 +216,9 @@ def scene_options(sim: SimParams) -> dict[str, Any]:
     build every experiment's scene as ``Scene(..., **scene_options(sim))``."""
     return {
         "member_frictionloss": getattr(sim, "member_frictionloss", MEMBER_FRICTIONLOSS),
+        "member_friction_coefficient": getattr(
+            sim, "member_friction_coefficient", MEMBER_FRICTION_COEFFICIENT
+        ),
         "timestep": getattr(sim, "timestep", TIMESTEP),
     }
 
@@ -244,6 +251,7 @@ def params_with(values: Mapping[str, float], base: SimParams | None = None) -> T
         return TwinParams(
             **{**top, "plant": plant},
             member_frictionloss=frictionloss,
+            member_friction_coefficient=scene_options(base)["member_friction_coefficient"],
             timestep=scene_options(base)["timestep"],
         )
     except TypeError as exc:

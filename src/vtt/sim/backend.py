@@ -112,6 +112,7 @@ class TrussPlant:
         self.start_lengths = self.index.member_lengths(self.data)
         self.counters = ToothCounter(params.tooth_counter, self.start_lengths, counter_rng)
         self._pwm = np.zeros(m)
+        self._base_frictionloss = self.model.tendon_frictionloss[self.index.member_tendons].copy()
         self._time = 0.0
         self._sense()
 
@@ -145,11 +146,18 @@ class TrussPlant:
         self._pwm = u
 
     def step_period(self) -> None:
-        """Advance one module period: actuator rates from the held PWM, then physics."""
+        """Advance one module period: actuator rates from the held PWM, the joints' friction
+        from the member forces, then physics."""
         rates = extension_rate(
             self.params.actuator, self._pwm, self._forces, self._lengths, self._limits
         )
         self.index.set_extension_rates(self.data, rates)
+        coefficient = self.scene.member_friction_coefficient
+        if coefficient:  # load-dependent joint friction, held over the period
+            friction = np.abs(self._forces)
+            friction *= coefficient
+            friction += self._base_frictionloss
+            self.model.tendon_frictionloss[self.index.member_tendons] = friction
         mujoco.mj_step(self.model, self.data, self._steps)
         self._time += self.params.module_period
         self._sense()

@@ -41,6 +41,14 @@ MEMBER_DAMPING = 100.0
 #: hide the force loop.
 MEMBER_FRICTIONLOSS = 2.0
 
+#: Friction loss per newton of member force [-]: the spherical joints' Coulomb
+#: friction grows with the load they carry, so a loaded member's friction loss is
+#: ``member_frictionloss + member_friction_coefficient * |force|``. Not given, and not
+#: identifiable from the paper's actuator-level experiments (1 and 2 hold the target
+#: node still, so no joint turns): 0 in the calibrated twin.
+#: ``benchmarks/joint_friction_study.py`` shows what it does to experiment 3.
+MEMBER_FRICTION_COEFFICIENT = 0.0
+
 #: Sliding friction of a bare node sphere (printed plastic / steel ball) [-] against
 #: anything without pads, a typical plastic-on-wood/plastic value.
 NODE_FRICTION = 0.5
@@ -229,6 +237,8 @@ class Scene:
         member_damping: Axial damping [N s/m], one number or per member (name -> value).
         member_frictionloss: Friction loss [N] on each member's length rate, standing
             in for the spherical joints' friction; one number or per member.
+        member_friction_coefficient: Friction loss added per newton of member force
+            [-] (load-dependent joint friction, updated every module period).
         name: Scene name (the MJCF model name); defaults to the truss's name.
     """
 
@@ -242,6 +252,7 @@ class Scene:
     timestep: float = TIMESTEP
     member_damping: float | Mapping[str, float] | tuple[float, ...] = MEMBER_DAMPING
     member_frictionloss: float | Mapping[str, float] | tuple[float, ...] = MEMBER_FRICTIONLOSS
+    member_friction_coefficient: float = MEMBER_FRICTION_COEFFICIENT
     name: str = ""
 
     def __post_init__(self) -> None:
@@ -267,6 +278,11 @@ class Scene:
             self,
             "member_frictionloss",
             _per_member(self.member_frictionloss, truss, "friction loss [N]"),
+        )
+        set_(
+            self,
+            "member_friction_coefficient",
+            non_negative(self.member_friction_coefficient, "member friction coefficient"),
         )
         set_(self, "name", str(self.name) if self.name else truss.name)
 
