@@ -2,8 +2,9 @@
 
 The calibrated twin has no load-dependent friction at the spherical joints
 (``vtt.sim.scene.MEMBER_FRICTION_COEFFICIENT`` = 0): experiments 1 and 2, to which
-it is fitted, hold the target node still, so no joint turns and the coefficient
-cannot be identified from them. This runs, for each coefficient, experiment 2's
+it is fitted, hold the target node still, so its joints hardly turn and the
+coefficient cannot be identified from them (the table's experiment-2 line shows
+how little they see of it). This runs, for each coefficient, experiment 2's
 compared node-force trials and experiment 3's seven grasp trajectories with the
 paper's controller (same seeds, the calibrated twin otherwise) and prints our
 numbers next to the paper's, with their ratio. It is an analysis, not a fit: the

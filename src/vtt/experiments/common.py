@@ -199,8 +199,8 @@ class TwinParams(SimParams):
         member_frictionloss: Friction loss of every member [N] (the spherical
             joints' friction stand-in, ``Scene.member_frictionloss``).
         member_friction_coefficient: Friction loss per newton of member force [-]
-            (``Scene.member_friction_coefficient``); 0, not identifiable from
-            experiments 1-2 (``benchmarks/joint_friction_study.py`` varies it).
+            (``Scene.member_friction_coefficient``); 0, as experiments 1-2 cannot
+            tell its values apart (``benchmarks/joint_friction_study.py`` varies it).
         timestep: Physics timestep of every scene [s] (``Scene.timestep``); not
             fitted: ``benchmarks/timestep_convergence.py`` compares the experiments'
             numbers at several steps.

@@ -513,6 +513,10 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
         "measured lengths (the paper measured the object through the robot); force: the grasp "
         "force from the member load cells and eq. (4), against 60 N. One cycle of each "
         "trajectory, after a 10 N/s squeeze ramp to 60 N.",
+        "",
+        "The calibrated twin's spherical joints have no load-dependent friction (experiments "
+        "1-2 cannot tell its values apart); `python benchmarks/joint_friction_study.py` shows "
+        "how adding it moves these cells towards the paper's (docs/joint-friction-study.md).",
     ]
     controllers = [c for c in CONTROLLERS if c in summary]
     for controller in controllers:

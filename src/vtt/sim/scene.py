@@ -43,10 +43,11 @@ MEMBER_FRICTIONLOSS = 2.0
 
 #: Friction loss per newton of member force [-]: the spherical joints' Coulomb
 #: friction grows with the load they carry, so a loaded member's friction loss is
-#: ``member_frictionloss + member_friction_coefficient * |force|``. Not given, and not
-#: identifiable from the paper's actuator-level experiments (1 and 2 hold the target
-#: node still, so no joint turns): 0 in the calibrated twin.
-#: ``benchmarks/joint_friction_study.py`` shows what it does to experiment 3.
+#: ``member_frictionloss + member_friction_coefficient * |force|``. Not given, and
+#: barely identifiable from the paper's actuator-level experiments (1 and 2 hold the
+#: target node still: only the pyramid's 10 N hold moves, and alike for every value
+#: from 0.1 to 0.5), so 0 in the calibrated twin. ``benchmarks/joint_friction_study.py``
+#: shows what it does to experiment 3 (docs/joint-friction-study.md).
 MEMBER_FRICTION_COEFFICIENT = 0.0
 
 #: Sliding friction of a bare node sphere (printed plastic / steel ball) [-] against
