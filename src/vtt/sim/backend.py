@@ -291,17 +291,13 @@ class SimBackend(Backend):
             raise BackendError(
                 f"commands for unknown members {unknown}; members: {list(self.member_names)}"
             )
-        if len(commands) == len(index):  # every member, sent in member order
-            members = None
-            messages = [commands[name].wire() for name in self.plant.member_names]
-        else:
-            members = sorted(index[name] for name in commands)
-            names = self.plant.member_names
-            messages = [commands[names[i]].wire() for i in members]
+        # In member order; every member's command goes to the whole bank at once.
+        members = None if len(commands) == len(index) else sorted(index[n] for n in commands)
+        targets = range(len(index)) if members is None else members
+        names = self.plant.member_names
+        messages = [commands[names[i]].wire() for i in targets]
         if self._down is None:
-            for i, (mode, setpoint, rate) in zip(
-                members or range(len(index)), messages, strict=True
-            ):
+            for i, (mode, setpoint, rate) in zip(targets, messages, strict=True):
                 self.modules[i].command(mode, setpoint, now, rate)
         else:
             self._down.send(now, messages, self._command_bytes, members)
@@ -321,9 +317,8 @@ class SimBackend(Backend):
             for i, (mode, setpoint, rate) in down.deliver(now):
                 modules[i].command(mode, setpoint, now, rate)
         raw, counts = plant.sense()
-        ticks = zip(
-            modules, raw.tolist(), counts.tolist(), strict=True
-        )  # Python ints, as on the device
+        raw, counts = raw.tolist(), counts.tolist()  # Python ints, as on the device
+        ticks = zip(modules, raw, counts, strict=True)
         plant.actuate([m.tick(now, r, c) for m, r, c in ticks])
         self._ticks += 1
         if self._ticks % self._report_every == 0:
