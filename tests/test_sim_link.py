@@ -208,3 +208,5 @@ def test_a_bank_sends_to_a_subset_and_keeps_each_links_order_and_clock():
         bank.send(1.0, ["early", "early"], SIZE, links=[2, 0])
     with pytest.raises(SimulationError, match="one payload per link"):
         bank.send(6.0, ["a", "b"], SIZE, links=[1])
+    with pytest.raises(SimulationError, match="each link once"):
+        bank.send(6.0, ["a", "b"], SIZE, links=[1, 1])

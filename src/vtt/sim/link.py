@@ -204,9 +204,10 @@ class RadioLinks:
         p = self.params
         now = finite(now, "send time")
         index = self._all if links is None else np.asarray(links, dtype=np.intp)
-        if len(payloads) != index.size:
+        if len(payloads) != index.size or (links is not None and len(set(links)) != index.size):
             raise SimulationParameterError(
-                f"{len(payloads)} payloads for {index.size} links: give one payload per link"
+                f"{len(payloads)} payloads for links {index.tolist()}: give one payload per "
+                "link, each link once"
             )
         if (
             isinstance(size_bytes, bool)
