@@ -209,3 +209,18 @@ def test_agreement_section_counts_each_rmse_cell_against_the_papers_value():
 def test_reproduce_refuses_an_unknown_controller_naming_the_valid_ones(tmp_path):
     with pytest.raises(ExperimentError, match="unknown controllers \\['pid'\\].*vtt-plus"):
         reproduce(tmp_path, quick=True, controllers=("pid",), jobs=1)
+
+
+def test_each_experiment_estimates_the_simulated_time_its_trials_record(quick_run, tmp_path):
+    """The scheduling estimate against the recordings' own clocks (one control period)."""
+    out, _ = quick_run
+    _, results = common.load_results(out)
+    for name in ("manipulation", "octahedron"):  # one quick trial of each long experiment
+        spec = experiment_module(name).trials(True, ("paper",))[0]
+        results.append(run_one(spec, calibrated_params(), tmp_path))
+    assert {r.spec.experiment for r in results} == set(common.EXPERIMENTS)
+    for result in results:
+        base = tmp_path if result.spec.experiment in ("manipulation", "octahedron") else out
+        recorded = Recording.load(base / result.recording)["time"][-1]
+        estimate = common.expected_seconds(result.spec)
+        assert abs(estimate - recorded) <= 0.021, result.spec.name

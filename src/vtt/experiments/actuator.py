@@ -32,7 +32,7 @@ from vtt.experiments.common import (
     scene_options,
     trial_metadata,
 )
-from vtt.experiments.force_response import finite_or_none, ramp_hold_metrics
+from vtt.experiments.force_response import finite_or_none, ramp_hold_duration, ramp_hold_metrics
 from vtt.signals import Command, MemberCommand, Observation
 from vtt.sim.backend import SimBackend, SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
@@ -124,6 +124,12 @@ def tared(recording: Recording, axis: np.ndarray, settle: float) -> np.ndarray:
     return force - float(np.mean(force[window]))
 
 
+def simulated_seconds(spec: TrialSpec) -> float:
+    """Simulated time of a bench trial [s] (for scheduling and the time-left estimate)."""
+    target, hold = float(spec.params["target"]), float(spec.params["hold_time"])
+    return ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold)
+
+
 def run_bench(
     target: float, sim: SimParams, seed: int, hold_time: float = HOLD_TIME,
     metadata: dict | None = None,
@@ -131,7 +137,7 @@ def run_bench(
     """One ramp to ``target`` [N] on the bench: the recording and its metrics."""
     backend = SimBackend(bench_scene(sim), sim, seed)
     controller = BenchRamp(target)
-    duration = SETTLE_TIME + target / RAMP_RATE + hold_time
+    duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
     recording = run(controller, backend, lambda t: None, duration, CONTROL_PERIOD, metadata)
     force = tared(recording, np.array([0.0, 0.0, 1.0]), SETTLE_TIME)
     recording.signals["measured_force"] = force

@@ -152,6 +152,10 @@ class Experiment(Protocol):
         """(caption, PNG path relative to ``out_dir``), drawn with
         :func:`vtt.experiments.report.pyplot` and saved by ``report.save_figure``."""
 
+    def simulated_seconds(self, spec: TrialSpec) -> float:
+        """How much simulated time the trial takes [s], to schedule the long ones first and
+        estimate the time left."""
+
     def report_section(self, summary: dict, figures: list[tuple[str, Path]]) -> str:
         """Markdown, starting with a "## Experiment N: ..." heading. A summary may hold an
         ``"agreement"`` list of {claim, paper, ours, agrees} rows for the report's
@@ -350,19 +354,31 @@ def run_one(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
     return result
 
 
-class Progress:
-    """Which experiment, which trial, time left: one line per finished trial on stderr."""
+def expected_seconds(spec: TrialSpec) -> float:
+    """Simulated time of a trial [s], as its experiment estimates it."""
+    return float(experiment_module(spec.experiment).simulated_seconds(spec))
 
-    def __init__(self, total: int, stream=None) -> None:
-        self.total = total
+
+class Progress:
+    """Which experiment, which trial, time left: one line per finished trial on stderr.
+
+    Time left: the elapsed time scaled by the simulated time still to run over the
+    simulated time done (trials differ a hundredfold in length).
+    """
+
+    def __init__(self, specs: Sequence[TrialSpec], stream=None) -> None:
+        self.total = len(specs)
         self.done = 0
+        self.work = sum(expected_seconds(s) for s in specs)
+        self.work_done = 0.0
         self.start = time.perf_counter()
         self.stream = stream if stream is not None else sys.stderr
 
     def update(self, result: TrialResult) -> None:
         self.done += 1
+        self.work_done += expected_seconds(result.spec)
         elapsed = time.perf_counter() - self.start
-        left = elapsed / self.done * (self.total - self.done)
+        left = elapsed / max(self.work_done, 1e-9) * (self.work - self.work_done)
         status = "FAILED " + (result.failure or "") if result.failure else "ok"
         spec = result.spec
         print(
@@ -388,12 +404,10 @@ def run_trials(
     # Spawn: the same behaviour on every platform, and no forked MuJoCo state.
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=min(jobs, len(specs)), mp_context=context) as pool:
-        # Submitted from the end: the registry lists the long experiments (the grasp and
-        # the transfer, minutes of simulated time) last, so the short bench trials fill
-        # the tail instead of one worker finishing a long trial alone.
-        futures = {
-            pool.submit(run_one, specs[i], sim, out_dir): i for i in reversed(range(len(specs)))
-        }
+        # Longest first, so that the short trials fill the tail instead of one worker
+        # finishing a long trial alone.
+        order = sorted(range(len(specs)), key=lambda i: -expected_seconds(specs[i]))
+        futures = {pool.submit(run_one, specs[i], sim, out_dir): i for i in order}
         for future in as_completed(futures):
             i = futures[future]
             try:
@@ -482,7 +496,7 @@ def reproduce(
         f"vtt reproduce: {len(specs)} trials of {', '.join(names)} on {jobs} process(es)",
         file=sys.stderr,
     )
-    results = run_trials(specs, sim, out_dir, jobs, Progress(len(specs)))
+    results = run_trials(specs, sim, out_dir, jobs, Progress(specs))
     meta = {
         "format": RESULTS_FORMAT,
         "command": command or _default_command(quick, controllers, jobs, seed, out_dir),

@@ -77,6 +77,12 @@ def first_crossing(time: np.ndarray, force: np.ndarray, level: float, after: flo
     return float(t[hits[0]]) if hits.size else math.nan
 
 
+def ramp_hold_duration(target: float, rate: float, settle: float, hold_time: float) -> float:
+    """Simulated time of a ramp-and-hold trial [s]: settle, ramp to ``target`` [N] at
+    ``rate`` [N/s], hold."""
+    return settle + target / rate + hold_time
+
+
 def ramp_hold_metrics(
     time: np.ndarray, force: np.ndarray, target: float, rate: float, start: float
 ) -> dict[str, Any]:

@@ -308,6 +308,14 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
     return specs
 
 
+def simulated_seconds(spec: TrialSpec) -> float:
+    """Simulated time of a grasp trial [s] (for scheduling and the time-left estimate)."""
+    motion = spec.params.get("motion_time")
+    if motion is None:
+        motion = paper_trajectory(spec.params["trajectory"], (0.0, 0.0, 0.0)).duration
+    return ForceRamp(GRASP_FORCE, rate=GRASP_RAMP_RATE).duration + SETTLE_TIME + float(motion)
+
+
 def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
     """Run one grasp-and-carry trial in the digital twin and save its recording."""
     the_scene = scene(sim)

@@ -36,7 +36,7 @@ from vtt.experiments.common import (
     scene_options,
     trial_metadata,
 )
-from vtt.experiments.force_response import finite_or_none, ramp_hold_metrics
+from vtt.experiments.force_response import finite_or_none, ramp_hold_duration, ramp_hold_metrics
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss.library import TARGET_NODES, configuration
@@ -103,7 +103,7 @@ def run_node_force(
         force = 0.0 if t < SETTLE_TIME else min(RAMP_RATE * (t - SETTLE_TIME), target)
         return Reference({node: start}, {node: force * axis}, {node: np.zeros(3)})
 
-    duration = SETTLE_TIME + target / RAMP_RATE + hold_time
+    duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
     recording = run(ctrl, backend, reference, duration, CONTROL_PERIOD, metadata)
     t = recording["time"]
     along = recording[f"load_cell_{CELL}"] @ axis
@@ -141,6 +141,12 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
             seed = every.index((config, axis, target))
             specs.append(TrialSpec(NAME, name, controller, seed, params))
     return specs
+
+
+def simulated_seconds(spec: TrialSpec) -> float:
+    """Simulated time of a node-force trial [s] (for scheduling and the time-left estimate)."""
+    p = spec.params
+    return ramp_hold_duration(float(p["target"]), RAMP_RATE, SETTLE_TIME, float(p["hold_time"]))
 
 
 def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:

@@ -387,6 +387,11 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
     ]
 
 
+def simulated_seconds(spec: TrialSpec) -> float:
+    """Simulated time of a transfer [s] (for scheduling and the time-left estimate)."""
+    return float(sequence(bool(spec.params.get("quick", False))).duration)
+
+
 def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
     """Run the transfer in the digital twin and save its recording."""
     the_scene = scene(sim)
