@@ -26,7 +26,7 @@ NODE_RADIUS = NODE_SPHERE_RADIUS
 #: inside the bound of :mod:`vtt.sim.stability` with its safety factor of one half; it is
 #: half the contacts' 5 ms time constant (MuJoCo's limit for a stiff, resolved contact:
 #: the 60 N grasp sinks ~0.5 mm into the pads) and divides the 10 ms module period. A
-#: 1 ms step gives the same grasp to 0.1 mm and 1 N of member force at 2.5 times the cost.
+#: 1 ms step gives the same grasp to 0.1 mm at 2.5 times the cost (docs/timestep-convergence.md).
 TIMESTEP = 2.5e-3
 
 #: Axial damping of a member [N s/m]. Not given. The nylon band column and its
