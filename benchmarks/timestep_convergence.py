@@ -83,6 +83,10 @@ def main() -> None:
     for trial, row in table.items():
         print(trial)
         for key, values in row.items():
+            if any(isinstance(v, str) for v in values):  # notes: one line per step
+                for step, value in zip(steps, values, strict=True):
+                    print(f"  {key} at {step * 1e3:g} ms: {value}")
+                continue
             cells = "".join(f"{_fmt(v):>12s}" for v in values)
             print(f"  {key:56s}{cells}{_fmt(_max_diff(values)):>12s}")
     print("wall time per step: " + ", ".join(f"{s * 1e3:g} ms {w:.0f} s" for s, w in walls.items()))
