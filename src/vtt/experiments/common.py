@@ -378,7 +378,7 @@ class Progress:
         self.done += 1
         self.work_done += expected_seconds(result.spec)
         elapsed = time.perf_counter() - self.start
-        left = elapsed / max(self.work_done, 1e-9) * (self.work - self.work_done)
+        left = elapsed / max(self.work_done, 1e-9) * max(self.work - self.work_done, 0.0)
         status = "FAILED " + (result.failure or "") if result.failure else "ok"
         spec = result.spec
         print(
