@@ -152,7 +152,6 @@ class TrussController:
 
     def reset(self) -> None:
         """Forget the state of the previous run (warm start, held lengths, integrators)."""
-        self._P = np.array(self.truss.positions, dtype=float)
         self._pose: _Pose | None = None
         self._hold_lengths: np.ndarray | None = None
         self._hold_commands: dict[str, MemberCommand] = {}
@@ -204,7 +203,6 @@ class TrussController:
         except VttError as exc:  # unreachable lengths, a mechanism, a bad length
             return self._hold(f"forward kinematics failed: {exc}")
         P = pose.fk.positions
-        self._P = P
         if self._hold_lengths is None:
             self._hold_lengths = np.array(lengths)
             self._hold_commands = {
@@ -258,7 +256,7 @@ class TrussController:
         fk = forward_kinematics(
             self.truss,
             np.array(lengths),
-            guess=self._P,
+            guess=None if pose is None else pose.fk.positions,  # the truss's own at the start
             tolerance=FK_TOLERANCE,
             step_tolerance=FK_STEP_TOLERANCE,
         )
