@@ -1,0 +1,44 @@
+"""``vtt reproduce``: the paper's experiments in the digital twin, and the report."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from vtt.cli.common import add_command
+
+
+def cmd_reproduce(args: argparse.Namespace) -> None:
+    from vtt.experiments import reproduce
+
+    controllers = tuple(args.controller) if args.controller else None
+    options = {} if controllers is None else {"controllers": controllers}
+    reproduce(
+        out_dir=args.out,
+        quick=args.quick,
+        jobs=args.jobs,
+        seed=args.seed,
+        command=" ".join(["vtt", *sys.argv[1:]]),
+        **options,
+    )
+    print(f"report: {Path(args.out) / 'report.md'}")
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = add_command(
+        sub,
+        "reproduce",
+        cmd_reproduce,
+        "Run the paper's experiments in the digital twin and write the report.",
+    )
+    p.add_argument("--out", default="results", help="output directory (default: results)")
+    p.add_argument("--quick", action="store_true", help="a reduced set, one trial each")
+    p.add_argument(
+        "--controller",
+        action="append",
+        metavar="NAME",
+        help="controller to compare (repeatable; default paper, decoupled, vtt-plus)",
+    )
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPUs)")
+    p.add_argument("--seed", type=int, default=0, help="base seed of every trial")
