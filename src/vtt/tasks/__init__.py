@@ -1,0 +1,7 @@
+"""Tasks: what to run on a truss robot, as typed data and ``vtt-task/2`` files.
+
+:mod:`vtt.tasks.spec` (the typed task), :mod:`vtt.tasks.io` (the file format),
+:mod:`vtt.tasks.library` (the shipped tasks), :mod:`vtt.tasks.references` (the
+controller's reference over time), :mod:`vtt.tasks.preflight` (refusing a task
+that cannot work, before anything moves).
+"""
