@@ -1,0 +1,333 @@
+"""Running a task on a backend: pre-flight, the control loop under the supervisor, the log.
+
+:func:`run_task` checks the task (:func:`vtt.tasks.preflight.preflight`), builds
+its scene, backend and controller, and runs the loop at the control period:
+scene events and scripted faults due, read, the controller's command (or hold,
+once the supervisor has tripped), the supervisor's check of that tick, write,
+record, advance. A stop request (Ctrl-C, SIGTERM: :class:`StopRequest`) ends the
+loop at the next tick; whatever ends it, every module is put in hold and the
+recording is written.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from vtt.backends.factory import ScriptedTwin, make_backend
+from vtt.backends.runner import Recording, _Recorder, check_period
+from vtt.backends.supervisor import FaultEvent, Supervisor
+from vtt.control.config import CONTROL_PERIOD
+from vtt.control.grasp import grasp_axis, grasp_force
+from vtt.control.registry import make_controller
+from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
+from vtt.signals import Command, MemberCommand
+from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
+from vtt.tasks.references import Plan, plan
+from vtt.tasks.scene import task_scene, twin_params
+from vtt.tasks.spec import GraspMotion, GraspSequence, MemberForceRamp, NodeForceRamp, Task
+
+#: A carried object is held while its centre stays this close to the grasp midpoint
+#: [m]: a quarter of the paper's 20 cm cube (the grasp experiment's threshold).
+HELD_DISTANCE = 0.05
+
+#: Wall time between progress lines [s].
+PROGRESS_PERIOD = 1.0
+
+
+@dataclass
+class StopRequest:
+    """Set by a signal handler; the loop stops at the next tick."""
+
+    requested: bool = False
+    reason: str = ""
+
+    def __call__(self, reason: str) -> None:
+        self.requested, self.reason = True, reason
+
+
+@dataclass
+class RunResult:
+    """What a run gave.
+
+    Attributes:
+        task: The task's name.
+        backend: The backend's name.
+        ok: True when the task ran to its end without a fault and was not stopped.
+        duration_s: Backend time run [s].
+        wall_s: Wall time of the loop [s].
+        faults: The supervisor's faults, in order.
+        log: The log written, or None.
+        metrics: Task-specific numbers.
+        stopped: Why the run was stopped from outside (a signal), or "".
+        recording: Every signal of the run.
+    """
+
+    task: str
+    backend: str
+    ok: bool
+    duration_s: float
+    wall_s: float
+    faults: list[FaultEvent]
+    log: Path | None
+    metrics: dict[str, Any]
+    stopped: str = ""
+    recording: Recording | None = field(default=None, repr=False)
+
+    def summary(self) -> dict[str, Any]:
+        """The ``--json`` summary object (NaN and infinite numbers as null)."""
+        return _json_ready(
+            {
+                "ok": self.ok,
+                "task": self.task,
+                "backend": self.backend,
+                "duration_s": self.duration_s,
+                "wall_s": self.wall_s,
+                "faults": [f.to_json() for f in self.faults],
+                "log": None if self.log is None else str(self.log),
+                "metrics": self.metrics,
+                "stopped": self.stopped or None,
+            }
+        )
+
+
+def _json_ready(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, (float, np.floating)):
+        return float(value) if math.isfinite(value) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    return value
+
+
+def _hold_command(members: tuple[str, ...]) -> Command:
+    return Command({m: MemberCommand.hold() for m in members}, (), True, {})
+
+
+def _controller(task: Task, the_plan: Plan, truss):
+    if the_plan.member_controller is not None:
+        return the_plan.member_controller
+    config = controller_config(task)
+    assert config is not None
+    ref = task.reference
+    options: dict[str, Any] = {}
+    if task.controller.name == "length" and isinstance(ref, (GraspMotion, GraspSequence)):
+        options["grasp_nodes"] = tuple(ref.nodes)
+    return make_controller(task.controller.name, truss, config, **options)
+
+
+def run_task(
+    task: Task,
+    backend: str = "sim",
+    *,
+    port: str | None = None,
+    duration: float | None = None,
+    log: str | Path | None = None,
+    stop: StopRequest | None = None,
+    progress: TextIO | None = None,
+    on_fault: Callable[[FaultEvent], None] | None = None,
+) -> RunResult:
+    """Run ``task`` on ``backend`` (``sim``, ``emulator`` or a robot file); see the module
+    docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes."""
+    truss = task_truss(task)
+    preflight(task, truss)
+    the_plan = plan(task, truss)
+    run_time = float(duration) if duration is not None else run_duration(task, the_plan)
+    params = twin_params(task)
+    scene = task_scene(task, truss, params)
+    controller = _controller(task, the_plan, truss)
+    robot = make_backend(backend, scene, params, task.twin.seed, port)
+    stop = stop or StopRequest()
+    supervisor = Supervisor(truss, task.supervisor.policy, task.supervisor.rejection_ticks)
+    twin = ScriptedTwin(robot)
+    events = list(the_plan.events)
+    faults = list(task.faults)
+    members = robot.member_names
+    period = CONTROL_PERIOD
+    recorder = _Recorder(members)
+    wall_start = last_progress = time.perf_counter()
+    start = robot.time
+    t = 0.0
+    held = False
+
+    def tripped(new: list[FaultEvent]) -> None:
+        for event in new:
+            if progress is not None:
+                print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
+            if on_fault is not None:
+                on_fault(event)
+
+    try:
+        check_period(period, robot.timestep)
+        settings = getattr(controller, "module_settings", None)
+        if settings is not None:
+            robot.configure_modules(settings())
+        for _ in range(int(round(run_time / period))):
+            if stop.requested:
+                break
+            t = robot.time - start
+            while events and events[0].time <= t + 1e-9:
+                twin.remove_object(events.pop(0).remove)
+            while faults and faults[0].at <= t + 1e-9:
+                fault = faults.pop(0)
+                twin.apply_fault(fault.kind, fault.member, fault.duration)
+            try:
+                observation = robot.read()
+            except ModuleTimeout as exc:
+                tripped([e for e in [supervisor.backend_failed(t, "module_timeout", exc)] if e])
+                break
+            command = (
+                _hold_command(members)
+                if held
+                else controller.step(observation, the_plan.reference(t), period)
+            )
+            new = supervisor.check(t, observation, None if held else command)
+            if new:
+                tripped(new)
+                if not held:
+                    held = True
+                    robot.stop()
+                    command = _hold_command(members)
+            robot.write(command.members)
+            recorder.tick(t, observation, command, robot.record())
+            if held and supervisor.policy in ("stop", "abort"):
+                break
+            now = time.perf_counter()
+            if progress is not None and now - last_progress >= PROGRESS_PERIOD:
+                last_progress = now
+                print(
+                    f"\r{task.name} on {backend}: {t:7.2f} / {run_time:.2f} s simulated, "
+                    f"{now - wall_start:6.1f} s wall",
+                    end="",
+                    file=progress,
+                    flush=True,
+                )
+            try:
+                robot.advance(period)
+            except DivergenceError as exc:
+                tripped([e for e in [supervisor.backend_failed(t, "divergence", exc)] if e])
+                break
+            except (SimulationError, BackendError) as exc:
+                tripped([e for e in [supervisor.backend_failed(t, "backend_error", exc)] if e])
+                break
+        t = robot.time - start
+    finally:
+        try:
+            robot.stop()
+        finally:
+            robot.close()
+            recording = recorder.finish(
+                {
+                    "task": task.name,
+                    "backend": backend,
+                    "control_period": period,
+                    "faults": [f.to_json() for f in supervisor.faults],
+                }  # fmt: skip
+            )
+            path = recording.save(log) if log is not None else None
+    if progress is not None:
+        print(file=progress, flush=True)
+    metrics = task_metrics(task, the_plan, truss, recording)
+    completed = not stop.requested and t >= run_time - 0.5 * period
+    return RunResult(
+        task.name,
+        backend,
+        completed and not supervisor.faults,
+        round(float(t), 9),
+        time.perf_counter() - wall_start,
+        list(supervisor.faults),
+        path,
+        metrics,
+        stop.reason if stop.requested else "",
+        recording,
+    )
+
+
+def _rmse(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values.size else math.nan
+
+
+def task_metrics(task: Task, the_plan: Plan, truss, recording: Recording) -> dict[str, Any]:
+    """Task-specific numbers from the recording (grasp: RMSE and held; ramps: hold error)."""
+    s = recording.signals
+    if "time" not in s or not len(s["time"]):
+        return {}
+    t = s["time"]
+    out: dict[str, Any] = {
+        "ticks": int(t.size),
+        "rejected_ticks": int(np.count_nonzero(~s["cmd_valid"].astype(bool))),
+        "saturated_fraction": float(np.mean(np.asarray(s["saturated"]).any(axis=1))),
+    }
+    ref = task.reference
+    if isinstance(ref, (GraspMotion, GraspSequence)) and "node_positions" in s:
+        a, b = (truss.node_index(n) for n in ref.nodes)
+        mask = t >= the_plan.motion_start - 1e-9
+        out["window"] = "motion" if mask.any() else "whole run"  # a run cut before the motion
+        mask = mask if mask.any() else np.ones_like(mask)
+        assert the_plan.object_center is not None and the_plan.grasp_force is not None
+        centre = np.array([the_plan.object_center(float(x)) for x in t])
+        estimate = 0.5 * (s["node_positions"][:, a] + s["node_positions"][:, b])
+        error = (estimate - centre)[mask]
+        for i, name in enumerate("xyz"):
+            out[f"rmse_{name}"] = _rmse(error[:, i])
+        if "F_meas" in s:
+            P = truss.positions
+            axis = grasp_axis(P[a], P[b])
+            force = grasp_force(s["F_meas"][:, 0], s["F_meas"][:, 1], axis)
+            wanted = np.array([the_plan.grasp_force(float(x)) for x in t])
+            out["rmse_force"] = _rmse((force - wanted)[mask])
+        boxes = [o.name for o in task.scene.objects if not o.static]
+        if boxes and f"box_{boxes[0]}_position" in s and "true_node_positions" in s:
+            true_mid = 0.5 * (s["true_node_positions"][:, a] + s["true_node_positions"][:, b])
+            slip = np.linalg.norm(s[f"box_{boxes[0]}_position"] - true_mid, axis=1)
+            out["max_slip"] = float(slip[mask].max())
+            out["held"] = bool(slip[mask].max() <= HELD_DISTANCE)
+    if isinstance(ref, NodeForceRamp) and task.scene.load_cells:
+        cell = f"load_cell_cell_{ref.node}"
+        if cell in s:
+            from vtt.tasks.references import unit_axis
+
+            along = s[cell] @ (np.sign(ref.target) * unit_axis(ref.axis))
+            tare = float(np.mean(along[(t >= ref.settle - 0.5) & (t < ref.settle)]))
+            hold = t >= ref.settle + abs(ref.target) / ref.rate + 1.0
+            if hold.any():
+                out["hold_error_pct"] = float(
+                    100 * abs(np.mean(along[hold] - tare) - abs(ref.target)) / abs(ref.target)
+                )
+    if isinstance(ref, MemberForceRamp) and task.scene.load_cells:
+        cell = f"load_cell_cell_{task.scene.load_cells[0]}"
+        if cell in s:
+            along = s[cell][:, 2]
+            tare = float(np.mean(along[(t >= ref.settle / 2) & (t < ref.settle)]))
+            hold = t >= ref.settle + abs(ref.target) / ref.rate + 1.0
+            if hold.any():
+                out["hold_error_pct"] = float(
+                    100 * abs(np.mean(along[hold] - tare) - abs(ref.target)) / abs(ref.target)
+                )
+    return out
+
+
+def print_summary(result: RunResult, out: TextIO = sys.stdout) -> None:
+    """The human-readable end of a run."""
+    state = "ok" if result.ok else ("stopped" if result.stopped else "FAILED")
+    print(
+        f"{result.task} on {result.backend}: {state} after {result.duration_s:.2f} s "
+        f"({result.wall_s:.1f} s wall), {len(result.faults)} fault(s)",
+        file=out,
+    )
+    for f in result.faults:
+        print(f"  fault {f.line()}", file=out)
+    for k, v in result.metrics.items():
+        print(f"  {k}: {v:.4g}" if isinstance(v, float) else f"  {k}: {v}", file=out)
+    if result.log is not None:
+        print(f"  log: {result.log}", file=out)
