@@ -97,7 +97,7 @@ def _build(cls: type, data: Any, where: str, nested: Mapping[str, Callable] | No
                 kwargs[key] = convert(kwargs[key], f"{where}.{key}")
         return cls(**kwargs)
     except TaskError as exc:
-        if str(exc).startswith(where):
+        if str(exc).startswith((f"{where}:", f"{where}.", f"{where} (", f"{where}[")):
             raise
         raise TaskError(f"{where}: {exc}") from exc
     except (ControlError, TypeError, ValueError) as exc:

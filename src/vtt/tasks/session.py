@@ -155,10 +155,24 @@ def run_task(
     members = robot.member_names
     period = CONTROL_PERIOD
     recorder = _Recorder(members)
-    wall_start = last_progress = time.perf_counter()
+    wall_start = time.perf_counter()
+    last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
     start = robot.time
     t = 0.0
     held = False
+
+    def show(t: float) -> float:
+        """The progress line: simulated and wall time; returns the wall clock."""
+        now = time.perf_counter()
+        if progress is not None:
+            print(
+                f"\r{task.name} on {backend}: {t:7.2f} / {run_time:.2f} s simulated, "
+                f"{now - wall_start:6.1f} s wall",
+                end="",
+                file=progress,
+                flush=True,
+            )
+        return now
 
     def tripped(new: list[FaultEvent]) -> None:
         for event in new:
@@ -202,16 +216,8 @@ def run_task(
             recorder.tick(t, observation, command, robot.record())
             if held and supervisor.policy in ("stop", "abort"):
                 break
-            now = time.perf_counter()
-            if progress is not None and now - last_progress >= PROGRESS_PERIOD:
-                last_progress = now
-                print(
-                    f"\r{task.name} on {backend}: {t:7.2f} / {run_time:.2f} s simulated, "
-                    f"{now - wall_start:6.1f} s wall",
-                    end="",
-                    file=progress,
-                    flush=True,
-                )
+            if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
+                last_progress = show(t)
             try:
                 robot.advance(period)
             except DivergenceError as exc:
@@ -235,6 +241,7 @@ def run_task(
                 }  # fmt: skip
             )
             path = recording.save(log) if log is not None else None
+    show(t)
     if progress is not None:
         print(file=progress, flush=True)
     metrics = task_metrics(task, the_plan, truss, recording)

@@ -1,0 +1,136 @@
+"""The supervisor: faults from what the modules report, and the reaction within 3 periods."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vtt.backends.supervisor import LINK_TIMEOUT, Supervisor
+from vtt.signals import Command, MemberCommand, ModuleState, Observation
+from vtt.tasks.io import load_task, task_from_dict, task_to_dict
+from vtt.tasks.library import find_task
+from vtt.tasks.session import run_task
+from vtt.truss.library import configuration
+from vttmod.modes import MODE_HOLD, STATUS_SATURATED, STATUS_SENSOR
+
+EXAMPLES = Path(__file__).parents[1] / "examples" / "tasks"
+TRUSS = configuration("tetrahedron")
+
+
+def observation(t, **changes):
+    modules = {}
+    for name in TRUSS.member_names:
+        state = ModuleState(1.2, 10.0, 0.0, MODE_HOLD, 0, t)
+        modules[name] = state._replace(**changes.get(name, {}))
+    return Observation(t, modules)
+
+
+GOOD = Command({m: MemberCommand.hold() for m in TRUSS.member_names})
+REJECTED = Command(GOOD.members, (), False, {"rejected": "invalid reference"})
+
+
+def test_a_healthy_tick_raises_nothing_and_a_warning_bit_is_not_a_fault():
+    sup = Supervisor(TRUSS)
+    assert sup.check(0.0, observation(0.0), GOOD) == []
+    assert sup.check(0.02, observation(0.02, m03={"status": STATUS_SATURATED}), GOOD) == []
+
+
+def test_a_sensor_bit_is_one_fault_with_the_policy_even_if_it_stays():
+    sup = Supervisor(TRUSS, policy="stop")
+    first = sup.check(0.0, observation(0.0, m03={"status": STATUS_SENSOR}), GOOD)
+    again = sup.check(0.02, observation(0.02, m03={"status": STATUS_SENSOR}), GOOD)
+    assert [(f.kind, f.member, f.reaction) for f in first] == [("sensor", "m03", "stop")]
+    assert again == [] and len(sup.faults) == 1
+
+
+@pytest.mark.parametrize(
+    ("change", "kind"),
+    [
+        ({"force": math.nan}, "nan_reading"),
+        ({"length": math.inf}, "nan_reading"),
+        ({"length": 5.0}, "out_of_range"),
+        ({"force": 1e4}, "out_of_range"),
+    ],
+)
+def test_bad_readings_are_faults(change, kind):
+    sup = Supervisor(TRUSS)
+    assert [f.kind for f in sup.check(0.0, observation(0.0, m13=change), GOOD)] == [kind]
+
+
+@pytest.mark.parametrize("ticks", [1, 3, 5])
+def test_rejections_are_a_fault_only_when_they_persist(ticks):
+    sup = Supervisor(TRUSS, rejection_ticks=ticks)
+    seen = []
+    for i in range(ticks + 2):
+        command = GOOD if i == 0 else REJECTED  # one good tick, then rejections
+        seen.append(bool(sup.check(0.02 * i, observation(0.02 * i), command)))
+    assert seen.index(True) == ticks  # the ticks-th rejection in a row
+    sup = Supervisor(TRUSS, rejection_ticks=ticks)
+    for i in range(3 * ticks):  # alternating: never `ticks` in a row unless ticks == 1
+        sup.check(0.02 * i, observation(0.02 * i), REJECTED if i % 2 else GOOD)
+    assert bool(sup.faults) == (ticks == 1)
+
+
+def test_a_module_clock_going_back_is_a_reboot_and_a_stale_state_a_link_loss():
+    sup = Supervisor(TRUSS)
+    sup.check(0.0, observation(5.0), GOOD)
+    assert [f.kind for f in sup.check(0.02, observation(5.02, m01={"time": 0.01}), GOOD)] == [
+        "reboot"
+    ]
+    sup = Supervisor(TRUSS)
+    t, kinds = 0.0, []
+    while t < 2 * LINK_TIMEOUT and not kinds:
+        frozen = {"m12": {"time": 0.0}}
+        kinds = [f.kind for f in sup.check(t, observation(t, **frozen), GOOD)]
+        t += 0.02
+    assert kinds == ["link_loss"] and LINK_TIMEOUT < t <= LINK_TIMEOUT + 0.05
+
+
+def test_a_stuck_load_cell_on_the_emulator_ends_in_hold_within_3_periods(tmp_path):
+    result = run_task(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"), "emulator")
+    assert not result.ok
+    assert [(f.kind, f.member) for f in result.faults] == [("sensor", "m03")]
+    s = result.recording.signals
+    member = result.recording.members.index("m03")
+    first = int(np.argmax(s["status"][:, member] & STATUS_SENSOR > 0))  # first frame with the bit
+    assert s["status"][first, member] & STATUS_SENSOR and result.faults[0].time == s["time"][first]
+    assert np.all(s["cmd_mode"][first:] == MODE_HOLD)  # hold sent in that very tick
+    reported = np.all(s["mode"] == MODE_HOLD, axis=1)
+    held_at = first + int(np.argmax(reported[first:]))
+    assert reported[first:].any() and held_at - first <= 3
+    assert reported[held_at:].all()  # and it stays in hold
+    assert not s["status"][:first, member].any() & STATUS_SENSOR
+
+
+def test_vtt_run_exits_0_and_prints_the_summary_last(tmp_path):
+    log = tmp_path / "r.npz"
+    out = subprocess.run(
+        [sys.executable, "-m", "vtt.cli", "run", "grasp_xy_circle", "--backend", "sim",
+         "--duration", "1", "--log", str(log), "--json"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["ok"] is True and summary["faults"] == [] and summary["log"] == str(log)
+    assert summary["duration_s"] == pytest.approx(1.0) and log.exists()
+    assert "simulated" in out.stderr and "wall" in out.stderr
+
+
+def test_vtt_run_refuses_the_prism_before_it_runs():
+    out = subprocess.run(
+        [sys.executable, "-m", "vtt.cli", "run", str(EXAMPLES / "prism_push_z.yaml")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert "mechanism: nodes ['n5'] can move" in out.stderr and out.stderr.count("\n") == 1
+
+
+def test_a_scripted_fault_the_sim_cannot_apply_is_an_error_not_silence():
+    data = task_to_dict(find_task("tetrahedron_push_z"))
+    data["faults"] = [{"type": "load_cell_stuck", "at": 0.5, "member": "m03"}]
+    with pytest.raises(Exception, match="sim backend cannot script a 'load_cell_stuck'"):
+        run_task(task_from_dict(data), "sim")

@@ -1,0 +1,195 @@
+"""Task files (vtt-task/2, vtt-task/1), the task library and the pre-flight checks."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from vtt.control.sequences import octahedron_transfer
+from vtt.tasks.io import dumps_task, load_task, task_from_dict, task_to_dict
+from vtt.tasks.library import find_task, task_names
+from vtt.tasks.preflight import PreflightError, preflight, task_truss
+from vtt.tasks.references import plan
+from vtt.tasks.spec import GraspMotion, GraspSequence, PaperMotion, TaskError
+from vtt.truss.kinematics import lengths_from_positions
+
+EXAMPLES = Path(__file__).parents[1] / "examples" / "tasks"
+
+#: One task per trial type of the paper.
+PAPER_TASKS = {
+    "bench_ramp", "tetrahedron_push_x", "tetrahedron_push_z", "pyramid_push_x",
+    "pyramid_push_z", "grasp_x_line", "grasp_y_line", "grasp_z_line", "grasp_xy_circle",
+    "grasp_yz_circle", "grasp_xz_circle", "grasp_oblique_circle", "octahedron_transfer",
+}  # fmt: skip
+
+
+def test_the_library_has_one_task_per_trial_type_of_the_paper_and_each_passes_preflight():
+    assert set(task_names()) == PAPER_TASKS
+    for name in task_names():
+        report = preflight(find_task(name))
+        assert report.duration > 0 and report.samples >= 2
+
+
+@pytest.mark.parametrize("name", sorted(PAPER_TASKS))
+def test_every_library_task_survives_a_round_trip_through_yaml_and_json(name, tmp_path):
+    task = find_task(name)
+    for fmt in ("yaml", "json"):
+        path = tmp_path / f"{name}.{fmt}"
+        path.write_text(dumps_task(task, fmt))
+        again = load_task(path)
+        assert task_to_dict(again) == task_to_dict(task)
+
+
+def test_the_grasp_task_maps_onto_the_paper_trial():
+    task = find_task("grasp_xy_circle")
+    ref = task.reference
+    assert isinstance(ref, GraspMotion) and isinstance(ref.motion, PaperMotion)
+    assert (ref.nodes, ref.force, ref.ramp_rate, ref.motion.name) == (
+        ("n3", "n7"),
+        60.0,
+        10.0,
+        "xy_circle",
+    )
+    truss = task_truss(task)
+    the_plan = plan(task, truss)
+    # the squeeze reaches 60 N at 10 N/s, then the object centre follows the paper's circle
+    assert the_plan.motion_start == pytest.approx(7.0)
+    a, b = (truss.positions[truss.node_index(n)] for n in ref.nodes)
+    start = 0.5 * (a + b)
+    assert np.allclose(the_plan.object_center(0.0), start)
+    quarter = the_plan.object_center(the_plan.motion_start + 0.5 * (the_plan.duration - 7.0))
+    assert np.linalg.norm(quarter - start) == pytest.approx(0.4, abs=1e-6)  # across the circle
+    forces = the_plan.reference(the_plan.motion_start).forces
+    axis = (b - a) / np.linalg.norm(b - a)
+    assert float(forces["n3"] @ axis - forces["n7"] @ axis) == pytest.approx(60.0)
+
+
+def test_a_vtt_task_1_sequence_still_loads_as_an_octahedron_grasp(tmp_path):
+    path = tmp_path / "transfer.yaml"
+    path.write_text(yaml.safe_dump(octahedron_transfer((0, 0, 0.45), (0, 0, 0.25)).to_dict()))
+    task = load_task(path)
+    assert isinstance(task.reference, GraspSequence)
+    assert task.truss == "octahedron" and task.controlled_nodes == ("g0", "g1")
+    preflight(task)
+
+
+def _grasp_dict(**changes):
+    data = task_to_dict(find_task("grasp_xy_circle"))
+    data.update(changes)
+    return data
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        (
+            {
+                "reference": {
+                    "type": "grasp",
+                    "nodes": ["n3", "n7"],
+                    "force": 60,
+                    "motion": {"type": "circle", "radus": 1},
+                }
+            },
+            "reference (grasp).motion (circle): unknown key 'radus'",
+        ),
+        ({"reference": {"type": "grip"}}, "reference: unknown type 'grip'"),
+        ({"speed": 3}, "unknown key 'speed' in the task file"),
+        ({"faults": [{"type": "melt", "at": 1}]}, "faults[0]: fault type 'melt' is unknown"),
+        ({"supervisor": {"policy": "panic"}}, "supervisor: supervisor policy 'panic'"),
+        ({"duration": -1}, "task duration must be finite and > 0"),
+        ({"format": "vtt-task/9"}, "task format 'vtt-task/9' is unknown"),
+    ],
+)
+def test_a_bad_entry_is_one_error_naming_it(changes, message):
+    with pytest.raises(TaskError, match="^" + _escape(message)):
+        task_from_dict(_grasp_dict(**changes))
+
+
+def _escape(text: str) -> str:
+    import re
+
+    return re.escape(text)
+
+
+def test_a_file_error_names_the_file(tmp_path):
+    path = tmp_path / "bad.json"
+    path.write_text(json.dumps(_grasp_dict(twin={"seed": -1})))
+    with pytest.raises(TaskError, match=r"^bad.json: twin: twin seed must be an integer"):
+        load_task(path)
+
+
+def test_the_prism_press_is_refused_naming_the_mechanism():
+    with pytest.raises(PreflightError, match=r"mechanism: nodes \['n5'\] can move"):
+        preflight(load_task(EXAMPLES / "prism_push_z.yaml"))
+
+
+@pytest.mark.parametrize(
+    ("changes", "message"),
+    [
+        ({"controlled_nodes": ["n3", "n9"]}, "controlled_nodes names unknown node 'n9'"),
+        ({"controlled_nodes": ["n0", "n3", "n7"]}, "controlled node 'n0' is held by a support"),
+        ({"controller": {"name": "magic"}}, "unknown controller 'magic'"),
+        ({"controller": {"name": "paper", "settings": {"k_poss": 1}}}, "controller settings:"),
+        (
+            {"faults": [{"type": "reboot", "at": 1, "member": "m99"}]},
+            "fault reboot names unknown member 'm99'",
+        ),
+        ({"faults": [{"type": "reboot", "at": 500, "member": "m03"}]}, "comes after the run ends"),
+        (
+            {
+                "reference": {
+                    "type": "grasp",
+                    "nodes": ["n3", "n7"],
+                    "force": 60,
+                    "motion": {"type": "line", "axis": "x", "amplitude": 3.0, "period": 60},
+                }
+            },
+            "outside its stroke",
+        ),
+        (
+            {
+                "reference": {
+                    "type": "grasp",
+                    "nodes": ["n3", "n7"],
+                    "force": 2000,
+                    "motion": {"type": "hold", "duration": 1},
+                }
+            },
+            "beyond its limits",
+        ),
+    ],
+)
+def test_preflight_refuses_what_cannot_work_and_says_why(changes, message):
+    with pytest.raises(PreflightError, match=_escape(message)):
+        preflight(task_from_dict(_grasp_dict(**changes)))
+
+
+def test_preflight_stroke_check_agrees_with_the_member_lengths_of_the_reference():
+    # a node motion just inside and just outside the tetrahedron's stroke, found independently
+    task = find_task("tetrahedron_push_z")
+    truss = task_truss(task)
+    P = truss.positions.copy()
+    k = truss.node_index("n3")
+    hi = truss.length_limits[:, 1].min()
+    # the largest upward offset keeping every member at n3 inside its stroke, by bisection
+    low, high = 0.0, 3.0
+    for _ in range(60):
+        mid = 0.5 * (low + high)
+        P[k] = truss.positions[k] + [0, 0, mid]
+        low, high = (mid, high) if lengths_from_positions(truss, P).max() <= hi else (low, mid)
+    for offset, ok in ((low - 1e-3, True), (low + 1e-3, False)):
+        data = task_to_dict(task)
+        data["reference"] = {
+            "type": "node_motion",
+            "node": "n3",
+            "motion": {"type": "minimum_jerk", "delta": [0, 0, offset], "duration": 5},
+        }
+        data["scene"] = {}
+        if ok:
+            preflight(task_from_dict(data))
+        else:
+            with pytest.raises(PreflightError, match="outside its stroke"):
+                preflight(task_from_dict(data))
