@@ -77,6 +77,14 @@ class ModuleTimeout(BackendError, TimeoutError):
     """A member module did not answer in time."""
 
 
+class MessageError(VttError, ValueError):
+    """A ROS 2 message definition, value or CDR buffer is invalid (the message names the field)."""
+
+
+class LogFileError(VttError, ValueError):
+    """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 
