@@ -134,3 +134,20 @@ def test_a_scripted_fault_the_sim_cannot_apply_is_an_error_not_silence():
     data["faults"] = [{"type": "load_cell_stuck", "at": 0.5, "member": "m03"}]
     with pytest.raises(Exception, match="sim backend cannot script a 'load_cell_stuck'"):
         run_task(task_from_dict(data), "sim")
+
+
+def test_the_fault_is_in_the_mcap_log_and_on_diagnostics(tmp_path):
+    from mcap_ros2.reader import read_ros2_messages
+
+    log = tmp_path / "e.mcap"
+    result = run_task(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"), "emulator", log=log)
+    assert result.log == log and not result.ok
+    supervisor, module = [], []
+    for m in read_ros2_messages(str(log), topics=["/diagnostics"]):
+        for status in m.ros_msg.status:
+            if status.name == "vtt/supervisor":
+                supervisor.append({kv.key: kv.value for kv in status.values})
+            if status.name == "vtt/modules/m03" and "sensor" in status.message:
+                module.append(m.log_time_ns * 1e-9)
+    assert supervisor == [{"kind": "sensor", "member": "m03", "reaction": "hold"}]
+    assert module and module[0] == pytest.approx(result.faults[0].time, abs=1e-6)

@@ -27,6 +27,7 @@ from vtt.backends.supervisor import FaultEvent, Supervisor
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
+from vtt.core.runlog import LogLayout, RunLog
 from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
 from vtt.signals import Command, MemberCommand
 from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
@@ -155,6 +156,8 @@ def run_task(
     members = robot.member_names
     period = CONTROL_PERIOD
     recorder = _Recorder(members)
+    metadata = {"task": task.name, "backend": backend, "control_period": period}
+    stream = _open_log(log, truss, task, metadata)
     wall_start = time.perf_counter()
     last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
     start = robot.time
@@ -180,6 +183,13 @@ def run_task(
                 print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
             if on_fault is not None:
                 on_fault(event)
+            if stream is not None:
+                stream.publish(
+                    "/diagnostics",
+                    "diagnostic_msgs/msg/DiagnosticArray",
+                    event.time,
+                    supervisor_diagnostics(event),
+                )
 
     try:
         check_period(period, robot.timestep)
@@ -213,7 +223,10 @@ def run_task(
                     robot.stop()
                     command = _hold_command(members)
             robot.write(command.members)
-            recorder.tick(t, observation, command, robot.record())
+            extra = {**robot.record(), "supervisor_held": held, "supervisor_faults": len(new)}
+            recorder.tick(t, observation, command, extra)
+            if stream is not None:
+                stream.tick(_last_row(recorder))
             if held and supervisor.policy in ("stop", "abort"):
                 break
             if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
@@ -232,15 +245,14 @@ def run_task(
             robot.stop()
         finally:
             robot.close()
-            recording = recorder.finish(
-                {
-                    "task": task.name,
-                    "backend": backend,
-                    "control_period": period,
-                    "faults": [f.to_json() for f in supervisor.faults],
-                }  # fmt: skip
-            )
-            path = recording.save(log) if log is not None else None
+            faults_json = [f.to_json() for f in supervisor.faults]
+            recording = recorder.finish({**metadata, "faults": faults_json})
+            path = None
+            if stream is not None:
+                stream.close({"faults": faults_json})
+                path = stream.path
+            elif log is not None:
+                path = recording.save(log)
     show(t)
     if progress is not None:
         print(file=progress, flush=True)
@@ -258,6 +270,37 @@ def run_task(
         stop.reason if stop.requested else "",
         recording,
     )
+
+
+def supervisor_diagnostics(event: FaultEvent) -> dict[str, Any]:
+    """A fault and its reaction as a ``diagnostic_msgs/msg/DiagnosticArray`` (level ERROR)."""
+    stamp = {"sec": int(event.time // 1), "nanosec": int(round(event.time % 1 * 1e9)) % 10**9}
+    values = {"kind": event.kind, "member": event.member or "", "reaction": event.reaction}
+    return {
+        "header": {"stamp": stamp, "frame_id": "world"},
+        "status": [
+            {
+                "level": 2,
+                "name": "vtt/supervisor",
+                "message": event.detail,
+                "hardware_id": event.member or "",
+                "values": [{"key": k, "value": v} for k, v in values.items()],
+            }
+        ],
+    }
+
+
+def _open_log(log: str | Path | None, truss, task: Task, metadata: dict[str, Any]):
+    """A streaming MCAP log for a ``.mcap`` path (None otherwise: the .npz is saved at the end)."""
+    if log is None or Path(log).suffix.lower() != ".mcap":
+        return None
+    return RunLog(log, LogLayout.of_truss(truss, task.controlled_nodes), metadata)
+
+
+def _last_row(recorder: _Recorder) -> dict[str, Any]:
+    """The columns of the tick just recorded (those present on every tick so far)."""
+    ticks = len(recorder.rows["time"])
+    return {k: v[-1] for k, v in recorder.rows.items() if len(v) == ticks}
 
 
 def _rmse(values: np.ndarray) -> float:
