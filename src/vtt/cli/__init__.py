@@ -32,7 +32,9 @@ from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
-COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, tasks, run)
+COMMANDS = (
+    info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, tasks, run,
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
