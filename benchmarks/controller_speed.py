@@ -33,12 +33,12 @@ import numpy as np
 from sim_speed import scenes
 
 import vtt.control.hybrid as hybrid
-from vtt.backends.runner import run
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.grasp import GraspReference, grasp_axis
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
 from vtt.control.trajectories import Circle, ForceRamp, MinimumJerk, paper_trajectory
+from vtt.core.runner import run
 from vtt.experiments import manipulation, octahedron
 from vtt.sim.backend import SimBackend
 from vtt.sim.scene import Scene, wooden_cube
@@ -84,6 +84,12 @@ class _Recorder:
     def step(self, observation, reference, dt):
         self.ticks.append((observation, reference))
         return self.controller.step(observation, reference, dt)
+
+    def diagnostics_template(self):
+        return self.controller.diagnostics_template()
+
+    def module_settings(self):
+        return self.controller.module_settings()
 
 
 def record(scene, nodes, reference, seconds: float) -> list:

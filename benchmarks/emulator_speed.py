@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from vtt.backends.emulator import EmulatorBackend
-from vtt.signals import MemberCommand
+from vtt.core.signals import MemberCommand
 from vtt.sim.backend import SimBackend
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import Scene
@@ -77,8 +77,8 @@ def main():
     emulated = EmulatorBackend(scene, seed=0)
     emulated_times = tick_times(emulated, args.seconds)
     stats = emulated.link_statistics()
-    trips = [m["round_trip_median"] for m in stats["members"].values()]
-    trips95 = [m["round_trip_p95"] for m in stats["members"].values()]
+    trips = [m.round_trip_median for m in stats.members.values()]
+    trips95 = [m.round_trip_p95 for m in stats.members.values()]
     emulated.close()
     modules = len(emulated.member_names)
     command_rate, state_rate, command_bytes = codec_rate(modules)

@@ -20,11 +20,11 @@ import time
 import mujoco
 import numpy as np
 
-from vtt.backends.runner import run
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.grasp import GraspReference
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
+from vtt.core.runner import run
 from vtt.sim.backend import SimBackend
 from vtt.sim.mjcf import build_model, reset
 from vtt.sim.scene import Scene, wooden_cube
@@ -71,15 +71,29 @@ class Recorded:
         self.commands.append(command)
         return command
 
+    def diagnostics_template(self):
+        return self.controller.diagnostics_template()
+
+    def module_settings(self):
+        return self.controller.module_settings()
+
 
 class Replay:
-    """Gives back recorded commands tick by tick: the twin's own cost, no control law."""
+    """Gives back the commands a :class:`Recorded` kept, tick by tick: the twin's own
+    cost, no control law."""
 
-    def __init__(self, commands: list) -> None:
-        self._commands = iter(commands)
+    def __init__(self, recorded: Recorded) -> None:
+        self._commands = iter(recorded.commands)
+        self._controller = recorded.controller
 
     def step(self, observation, reference, dt):
         return next(self._commands)
+
+    def diagnostics_template(self):
+        return self._controller.diagnostics_template()
+
+    def module_settings(self):
+        return self._controller.module_settings()
 
 
 def measure(scene, nodes, reference, seconds: float, repeat: int) -> dict[str, float]:
@@ -93,7 +107,7 @@ def measure(scene, nodes, reference, seconds: float, repeat: int) -> dict[str, f
         loop = min(loop, time.perf_counter() - start)
         # The same run again (same seed, same commands) with the control law replaced by
         # its recorded output: what the twin itself costs.
-        replay = Replay(controller.commands)
+        replay = Replay(controller)
         start = time.perf_counter()
         run(replay, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
         twin = min(twin, time.perf_counter() - start)

@@ -7,8 +7,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from vtt.backends.emulator import EmulatorBackend
-from vtt.errors import BackendError
-from vtt.signals import MemberCommand
+from vtt.core.signals import MemberCommand, ModuleSettings
+from vtt.errors import BackendError, UnsupportedSettingError
 from vtt.sim.backend import SimParams
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import Scene
@@ -113,12 +113,12 @@ def test_master_firmware_never_raises_or_sends_on_serial_garbage(backend, chunks
 def test_commands_for_unknown_members_and_unsendable_settings_are_refused(backend):
     with pytest.raises(BackendError, match=r"unknown members \['m99'\]; members: \['m01'"):
         backend.write({"m99": MemberCommand.hold()})
-    with pytest.raises(BackendError, match="dead_zone_pwm.* cannot be sent over the radio"):
-        backend.configure_modules({"dead_zone_pwm": 0.1})
+    with pytest.raises(UnsupportedSettingError, match="'dead_zone_compensation' cannot be"):
+        backend.bridge.configure(ModuleSettings(dead_zone_compensation=True))
 
 
 def test_gains_sent_by_the_bridge_reach_every_module(backend):
-    backend.configure_modules({"force_kp": 0.02, "force_ki": 0.004})
+    backend.bridge.configure(ModuleSettings(force_kp=0.02, force_ki=0.004))
     backend.advance(0.04)
     for member in backend.member_names:
         loop = backend.emulator.module_firmware(member).module.loop

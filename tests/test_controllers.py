@@ -13,8 +13,8 @@ from vtt.control.config import ControllerConfig
 from vtt.control.hybrid import PaperController, scale_into_limits
 from vtt.control.reference import Reference
 from vtt.control.registry import CONTROLLERS, make_controller
+from vtt.core.signals import MemberCommand, ModuleState, Observation
 from vtt.errors import ControlError
-from vtt.signals import MemberCommand, ModuleState, Observation
 from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
 from vtt.truss.library import GRASP_NODES, TARGET_NODES, configuration
 from vtt.truss.model import Member, Truss
@@ -139,7 +139,7 @@ def test_a_command_beyond_the_force_limits_is_scaled_and_reported():
     forces = member_forces_of(truss, cmd)
     lo, hi = truss.force_limits.T
     assert np.all(forces >= lo - 1e-9) and np.all(forces <= hi + 1e-9)
-    assert cmd.saturated and cmd.info["force_scale"] < 1
+    assert cmd.saturated and cmd.diagnostics.force_scale < 1
     # The node force keeps the direction of F_cmd − W: only its size shrinks.
     W = node_forces(truss, np.zeros(truss.num_members), positions=P).reshape(-1, 3)[3]
     produced = node_forces(truss, forces, positions=P).reshape(-1, 3)[3] - W
@@ -307,7 +307,7 @@ def test_vtt_plus_integral_grows_with_a_held_error_and_stays_clamped():
     F_x = []
     for _ in range(400):
         cmd = plus.step(observe(truss, P), ref, 0.02)
-        F_x.append(cmd.info["F_cmd"][0, 0])
+        F_x.append(cmd.diagnostics.F_cmd[0, 0])
     # 100 N/(m s) × 0.01 m × 0.02 s = 0.02 N per tick, until the 5 N clamp.
     assert F_x[1] == pytest.approx(0.02, abs=1e-12) and F_x[10] == pytest.approx(0.2, abs=1e-12)
     assert max(F_x) == pytest.approx(5.0)
@@ -412,12 +412,12 @@ def test_paper_ticks_over_a_moving_pose_equal_the_slow_computation(name, nodes):
         )
         P_prev = P
         assert cmd.valid
-        np.testing.assert_allclose(cmd.info["node_positions"], P, rtol=0, atol=atol / 300)
-        np.testing.assert_allclose(cmd.info["F_meas"], F_meas, rtol=0, atol=atol)
-        np.testing.assert_allclose(cmd.info["F_cmd"], F_cmd, rtol=0, atol=atol)
+        np.testing.assert_allclose(cmd.diagnostics.node_positions, P, rtol=0, atol=atol / 300)
+        np.testing.assert_allclose(cmd.diagnostics.F_meas, F_meas, rtol=0, atol=atol)
+        np.testing.assert_allclose(cmd.diagnostics.F_cmd, F_cmd, rtol=0, atol=atol)
         got = [cmd.members[truss.member_names[i]].force for i in members]
         np.testing.assert_allclose(got, expected, rtol=0, atol=atol)
-        scaled += cmd.info["force_scale"] < 1
+        scaled += cmd.diagnostics.force_scale < 1
     assert 0 < scaled < 40
 
 
@@ -434,14 +434,14 @@ def test_decoupled_with_a_selection_per_node_equals_the_raibert_craig_law():
     P_des = {n: P[truss.node_index(n)] + rng.normal(0, 0.02, 3) for n in nodes}
     F_des = {n: rng.normal(0, 20, 3) for n in nodes}
     cmd = controller.step(observe(truss, P, forces), Reference(P_des, F_des), 0.02)
-    F_meas = node_forces(truss, forces, positions=cmd.info["node_positions"]).reshape(-1, 3)
+    F_meas = node_forces(truss, forces, positions=cmd.diagnostics.node_positions).reshape(-1, 3)
     for row, n in enumerate(nodes):
         k = truss.node_index(n)
         selection = S if n == nodes[0] else np.eye(3)
-        position_part = 250.0 * (P_des[n] - cmd.info["node_positions"][k])
+        position_part = 250.0 * (P_des[n] - cmd.diagnostics.node_positions[k])
         force_part = F_des[n] + 0.4 * (F_des[n] - F_meas[k])
         expected = selection @ position_part + (np.eye(3) - selection) @ force_part
-        np.testing.assert_allclose(cmd.info["F_cmd"][row], expected, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(cmd.diagnostics.F_cmd[row], expected, rtol=0, atol=1e-9)
 
 
 def test_vtt_plus_at_its_limits_distributes_as_scipys_bounded_least_squares():

@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 
 from vtt.backends.emulator import EmulatorBackend, Faults
-from vtt.backends.runner import run
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
-from vtt.errors import ModuleTimeout
-from vtt.signals import MemberCommand
+from vtt.core.runner import run
+from vtt.core.signals import MemberCommand, ModuleSettings
+from vtt.errors import ModuleTimeout, UnsupportedSettingError
 from vtt.sim.backend import SimBackend, SimParams
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import ExternalLoadCell, Scene
@@ -110,7 +110,7 @@ def test_rebooted_module_rejoins_and_starts_from_its_measured_length_with_no_jum
         backend.emulator.reboot(FREE)
         drive(backend, {FREE: MemberCommand.hold()}, 0.5)
         after = backend.read().modules[FREE]
-        assert backend.link_statistics()["members"][FREE]["welcomes"] == 2
+        assert backend.link_statistics().members[FREE].welcomes == 2
         assert backend.emulator.module_firmware(FREE).settings["boot_count"] == 2
         assert after.length == pytest.approx(before, abs=2e-4)  # about one count
         truth = backend.record()["true_member_lengths"][backend.member_names.index(FREE)]
@@ -192,10 +192,11 @@ def test_the_chain_survives_loss_reordering_corruption_and_serial_noise():
         drive(backend, {FREE: MemberCommand.length_mode(start + 0.01)}, 2.0)
         assert backend.read().modules[FREE].length == pytest.approx(start + 0.01, abs=2e-3)
         stats = backend.link_statistics()
-        assert stats["serial"]["bad_crc"] > 0 and stats["rejected_frames"] > 0
-        assert 0.05 < stats["members"][FREE]["loss"] < 0.3
-        assert stats["errors"] == 0
-        assert stats["master"]["serial_good"] > 0
+        counters = stats.counters
+        assert counters["serial.bad_crc"] > 0 and counters["rejected_frames"] > 0
+        assert 0.05 < stats.members[FREE].state_loss < 0.3
+        assert counters["errors"] == 0
+        assert counters["master.serial_good"] > 0
 
 
 def node_force_step(backend):
@@ -229,3 +230,19 @@ def test_tetrahedron_node_force_step_through_the_emulator_matches_the_direct_sim
     assert rms(emulated, direct) <= 2.0 * noise + 0.5, (rms(emulated, direct), noise)
     hold = emulated[-50:].mean()
     assert abs(hold - 30.0) < 0.05 * 30.0
+
+
+def test_settings_before_the_run_are_deployed_to_flash_and_gains_later_go_by_radio():
+    with emulator() as backend:
+        backend.configure(ModuleSettings(dead_zone_compensation=True, force_kp=0.03))
+        breakaway = backend.emulator.params.plant.actuator.breakaway_pwm
+        for member in backend.member_names:
+            config = backend.emulator.module_firmware(member).module.config
+            assert config.dead_zone_pwm == breakaway and config.force_kp == 0.03
+        drive(backend, {FREE: MemberCommand.hold()}, 0.1)
+        backend.configure(ModuleSettings(force_ki=0.005))
+        drive(backend, {FREE: MemberCommand.hold()}, 0.1)
+        ki = backend.emulator.module_firmware(FREE).module.config.force_ki
+        assert ki == pytest.approx(0.005, rel=1e-6)  # float32 on the wire
+        with pytest.raises(UnsupportedSettingError, match="'dead_zone_compensation' cannot"):
+            backend.configure(ModuleSettings(dead_zone_compensation=False))

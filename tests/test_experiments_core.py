@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import vtt.sim.backend
-from vtt.backends.runner import Recording
+from vtt.core.recorder import Recording
 from vtt.errors import SimulationError
 from vtt.experiments import actuator, common, node_force
 from vtt.experiments.common import (

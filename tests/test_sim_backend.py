@@ -4,13 +4,20 @@ import numpy as np
 import pytest
 from sim_scenes import bench_scene, bench_truss
 
-from vtt.backends.runner import run
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
-from vtt.errors import BackendError, UnstableTimestepError
-from vtt.signals import MemberCommand
-from vtt.sim.backend import PlantParams, SimBackend, SimParams, TrussPlant, command_frame_bytes
+from vtt.core.runner import run
+from vtt.core.signals import MemberCommand, ModuleSettings
+from vtt.errors import BackendError, UnstableTimestepError, UnsupportedSettingError
+from vtt.sim.backend import (
+    STATE_FRAME_BYTES,
+    PlantParams,
+    SimBackend,
+    SimParams,
+    TrussPlant,
+    command_frame_bytes,
+)
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import Scene
 from vtt.truss.library import CONFIGURATIONS, GRASP_NODES, TARGET_NODES, configuration
@@ -113,12 +120,16 @@ def test_link_loss_and_latency_follow_the_configuration():
     for _ in range(500):
         backend.write({"m01": MemberCommand.force_mode(0.0)})
         backend.advance(0.02)
-    down = backend.link_statistics()["down"][0]
-    assert down.sent == 500
-    assert down.loss_rate == pytest.approx(0.2, abs=4 * np.sqrt(0.2 * 0.8 / 500))
-    assert down.mean_latency == pytest.approx(
-        link.fixed_latency(command_frame_bytes(1)) + link.jitter_mean, rel=0.2
-    )
+    stats = backend.link_statistics().members["m01"]
+    assert stats.command_loss == pytest.approx(0.2, abs=4 * np.sqrt(0.2 * 0.8 / 500))
+    assert stats.state_loss == pytest.approx(0.2, abs=4 * np.sqrt(0.2 * 0.8 / 500))
+    assert 499 <= stats.states_received + stats.states_lost <= 500  # one per 20 ms, 1 in flight
+    down = link.fixed_latency(command_frame_bytes(1))
+    up = link.fixed_latency(STATE_FRAME_BYTES)
+    assert stats.round_trip_median > down + up
+    # each way: the fixed latency plus an exponential wait, whose median is ln 2 of its mean
+    expected = down + up + 2 * np.log(2) * link.jitter_mean
+    assert stats.round_trip_median == pytest.approx(expected, abs=0.2 * link.jitter_mean)
 
 
 def trace(seed: int) -> np.ndarray:
@@ -157,13 +168,12 @@ def test_unknown_members_and_late_module_settings_are_refused():
     backend = SimBackend(bench_scene())
     with pytest.raises(BackendError, match=r"unknown members \['m99'\]"):
         backend.write({"m99": MemberCommand.hold()})
-    backend.configure_modules({"dead_zone_compensation": True})
+    backend.configure(ModuleSettings(dead_zone_compensation=True))
     assert backend.modules[0].config.dead_zone_pwm == backend.params.plant.actuator.breakaway_pwm
-    with pytest.raises(BackendError, match=r"unknown module config key 'gain'"):
-        backend.configure_modules({"gain": 1.0})
     backend.advance(0.02)
-    with pytest.raises(BackendError, match=r"before the run starts"):
-        backend.configure_modules({"force_kp": 0.02})
+    backend.configure(ModuleSettings(dead_zone_compensation=True))  # already applied: fine
+    with pytest.raises(UnsupportedSettingError, match=r"'force_kp' cannot be applied.*started"):
+        backend.configure(ModuleSettings(force_kp=0.02))
 
 
 def test_stop_reaches_every_module_even_when_the_radio_loses_everything():
@@ -189,3 +199,16 @@ def test_joint_friction_grows_with_the_member_load_when_a_coefficient_is_set():
     assert plain.model.tendon_frictionloss[plain.index.member_tendons[0]] == 2.0
     with pytest.raises(ValueError, match="member friction coefficient"):
         Scene(truss, member_friction_coefficient=-0.1)
+
+
+def test_the_runner_gives_vtt_plus_its_dead_zone_compensation_on_the_twin():
+    truss = configuration("tetrahedron")
+    node = TARGET_NODES["tetrahedron"]
+    config = ControllerConfig((node,))
+    start = truss.positions[truss.node_index(node)]
+    backend = SimBackend(Scene(truss))
+    plain = backend.modules[0].config.dead_zone_pwm
+    run(make_controller("vtt-plus", truss, config), backend, lambda t: Reference({node: start}),
+        0.04, 0.02)  # fmt: skip
+    assert plain == 0.0
+    assert backend.modules[0].config.dead_zone_pwm == backend.params.plant.actuator.breakaway_pwm

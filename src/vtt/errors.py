@@ -77,6 +77,15 @@ class ModuleTimeout(BackendError, TimeoutError):
     """A member module did not answer in time."""
 
 
+class UnsupportedSettingError(BackendError, ValueError):
+    """A backend cannot apply a module setting (the message names the field and why)."""
+
+
+class RecordingError(VttError, ValueError):
+    """A tick's values do not match the recorder's declared columns, or a saved
+    recording cannot be read."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 

@@ -347,7 +347,7 @@ class MemberModule:
 
     def state(self):
         """What the module reports: a plain dict of length [m], counts, force [N], pwm,
-        mode, status and module time [s] (the fields of ``vtt.signals.ModuleState``)."""
+        mode, status and module time [s] (the fields of ``vtt.core.signals.ModuleState``)."""
         return {
             "length": self.length,
             "counts": self.counts,

@@ -3,7 +3,7 @@
 The only module that imports ``serial`` (pyserial, extra ``hw``). Host ->
 serial (COBS + CRC, :mod:`vttmod.serial_link`) -> master ESP32 -> ESP-NOW ->
 member modules, and back. :class:`HardwareBackend` implements
-:class:`vtt.backends.base.Backend`, so a controller and an experiment run on
+:class:`vtt.core.backend.Backend`, so a controller and an experiment run on
 the robot as in the simulator.
 
 - Discovery: at start the bridge hands the master the peer table and an armed
@@ -35,15 +35,15 @@ import math
 import os
 import time
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
 
-from vtt.backends.base import Backend
 from vtt.backends.robot import Robot, format_mac, load_robot
+from vtt.core.backend import Backend, LinkStatistics, MemberLink, unsupported
+from vtt.core.signals import MemberCommand, ModuleSettings, ModuleState, Observation
 from vtt.errors import BackendError, ModuleTimeout, require
-from vtt.signals import MemberCommand, ModuleState, Observation
 from vttmod import protocol as p
 from vttmod import serial_link as s
 from vttmod.modes import STATUS_FAULTS
@@ -54,7 +54,6 @@ STATE_TIMEOUT = 0.2  # [s] 10 reports at 50 Hz: a few lost frames are not a dead
 DISCOVERY_TIMEOUT = 5.0  # [s] boot + hellos every 200 ms + radio retries
 POLL_STEP = 0.01  # [s] granularity of waiting for discovery
 COMMAND_HISTORY = 256  # command send times kept for round-trip measurement
-GAIN_KEYS = ("force_kp", "force_ki", "length_kp", "length_ki")  # what GAINS frames carry
 
 
 class Clock(Protocol):
@@ -346,37 +345,37 @@ class HardwareBackend(Backend):
             except BackendError:
                 pass
 
-    def configure_modules(self, settings: Mapping[str, Any]) -> None:
-        """Send gains (``force_kp``, ``force_ki``, ``length_kp``, ``length_ki``) to every
-        module; the other module settings live in the robot file (``vtt firmware deploy``)."""
-        unknown = set(settings) - set(GAIN_KEYS)
-        if unknown:
-            raise BackendError(
-                f"module settings {sorted(unknown)} cannot be sent over the radio; valid: "
-                f"{sorted(GAIN_KEYS)} (set the others in the robot file and deploy)"
-            )
+    def configure(self, settings: ModuleSettings) -> None:
+        """Send the gains (``force_kp``, ``force_ki``, ``length_kp``, ``length_ki``) to every
+        module in GAINS frames; the other module settings live in the robot file and are
+        written by ``vtt firmware deploy``, so they are refused here, naming the field."""
+        values = settings.given()
+        for name in values:
+            if name not in ModuleSettings.GAINS:
+                raise unsupported(
+                    name, "the radio carries only the gains; set it in the robot file and "
+                    "deploy it (vtt firmware deploy)",
+                )  # fmt: skip
         for loop, prefix in ((p.LOOP_FORCE, "force_"), (p.LOOP_LENGTH, "length_")):
-            if prefix + "kp" not in settings and prefix + "ki" not in settings:
+            if prefix + "kp" not in values and prefix + "ki" not in values:
                 continue
             for member in self._members.values():
                 try:
-                    config = ModuleConfig(**{**self.robot.module(member.name).config, **settings})
+                    config = ModuleConfig(**{**self.robot.module(member.name).config, **values})
                 except ValueError as exc:
                     raise BackendError(f"bad module settings: {exc}") from exc
                 kp, ki = getattr(config, prefix + "kp"), getattr(config, prefix + "ki")
                 body = p.encode_gains(member.slot, loop, kp, ki, 1.0)
                 self._radio(member.mac, self.link.seal(p.MSG_GAINS, body))
 
-    def reset_faults(
-        self, members: tuple[str, ...] | None = None, mask: int = STATUS_FAULTS
-    ) -> None:
+    def reset_faults(self, members: Sequence[str] | None = None, mask: int = STATUS_FAULTS) -> None:
         """Clear the latched faults ``mask`` of ``members`` (all by default); they hold
         until their next command."""
         self._per_member(
             members, lambda slot: (p.MSG_RESET_FAULTS, p.encode_reset_faults(slot, mask))
         )
 
-    def tare(self, members: tuple[str, ...] | None = None) -> None:
+    def tare(self, members: Sequence[str] | None = None) -> None:
         """Make the present load-cell reading of ``members`` (all by default) read 0 N."""
         self._per_member(members, lambda slot: (p.MSG_TARE, p.encode_tare(slot)))
 
@@ -392,44 +391,40 @@ class HardwareBackend(Backend):
             )
 
     def _per_member(self, members, message) -> None:
-        names = self._names if members is None else tuple(members)
-        unknown = set(names) - set(self._names)
-        if unknown:
-            raise BackendError(f"unknown members {sorted(unknown)}; members: {list(self._names)}")
-        for name in names:
+        for name in self.check_members(members):
             member = self._members[name]
             msg_type, body = message(member.slot)
             self._radio(member.mac, self.link.seal(msg_type, body))
 
-    def link_statistics(self) -> dict[str, Any]:
-        """Per member: states received, lost (sequence gaps), loss fraction, round trip
-        (command sent to the first state reporting it) median and 95th percentile [s],
-        welcomes; and the master's counters, the serial decoder's, frames rejected."""
+    def link_statistics(self) -> LinkStatistics:
+        """Per member: states received, lost (sequence gaps), round trip (command sent to
+        the first state reporting it) median and 95th percentile [s], welcomes; counters:
+        the master's (``master.<name>``), the serial decoder's (``serial.<name>``),
+        ``rejected_frames``, ``unknown_hellos`` and ``errors`` (frames that failed)."""
         per_member = {}
         for name, m in self._members.items():
             trips = sorted(m.round_trips)
-            total = m.states + m.lost
-            per_member[name] = {
-                "states": m.states,
-                "lost": m.lost,
-                "loss": m.lost / total if total else math.nan,
-                "round_trip_median": trips[len(trips) // 2] if trips else math.nan,
-                "round_trip_p95": trips[int(0.95 * (len(trips) - 1))] if trips else math.nan,
-                "welcomes": m.welcomes,
+            per_member[name] = MemberLink(
+                states_received=m.states,
+                states_lost=m.lost,
+                round_trip_median=trips[len(trips) // 2] if trips else math.nan,
+                round_trip_p95=trips[int(0.95 * (len(trips) - 1))] if trips else math.nan,
+                welcomes=m.welcomes,
+            )
+        counters = {f"master.{k}": int(v) for k, v in self.master_stats.items()}
+        decoder = self.decoder
+        counters.update(
+            {
+                "serial.good": decoder.good,
+                "serial.bad_crc": decoder.bad_crc,
+                "serial.oversize": decoder.oversize,
+                "serial.garbage": decoder.garbage,
+                "rejected_frames": self.link.rejected,
+                "unknown_hellos": sum(self.unknown_hellos.values()),
+                "errors": self.errors,
             }
-        return {
-            "members": per_member,
-            "master": dict(self.master_stats),
-            "serial": {
-                "good": self.decoder.good,
-                "bad_crc": self.decoder.bad_crc,
-                "oversize": self.decoder.oversize,
-                "garbage": self.decoder.garbage,
-            },
-            "rejected_frames": self.link.rejected,
-            "unknown_hellos": dict(self.unknown_hellos),
-            "errors": self.errors,
-        }
+        )
+        return LinkStatistics(per_member, counters)
 
     def close(self) -> None:
         try:

@@ -35,24 +35,26 @@ import os
 import select
 import time
 import tty
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
-from vtt.backends.base import Backend
 from vtt.backends.bridge import HardwareBackend, SerialHost
 from vtt.backends.robot import Robot, RobotModule
+from vtt.core.backend import Backend, LinkStatistics
+from vtt.core.recorder import Column
+from vtt.core.signals import MemberCommand, ModuleSettings, Observation
 from vtt.errors import BackendError
-from vtt.signals import MemberCommand, Observation
-from vtt.sim.backend import SimParams, TrussPlant
+from vtt.sim.backend import SimParams, TrussPlant, module_overrides
 from vtt.sim.link import RadioLinks
 from vtt.sim.scene import Scene
 from vttfw.hw import MEMBER_PINS, Clock, MasterBoard, MemberBoard
 from vttfw.master import MasterFirmware
 from vttfw.member import MemberFirmware
+from vttmod.modes import STATUS_FAULTS
 from vttmod.sensing import HX711_MAX
 
 MASTER_MAC = bytes.fromhex("020000000000")
@@ -534,6 +536,11 @@ class EmulatorBackend(Backend):
         faults: Faults beyond the link model (:class:`Faults`).
         bridge_options: Keyword arguments of :class:`HardwareBackend`
             (``state_timeout``, ``discovery_timeout``...).
+
+    :meth:`configure` before the run starts writes every setting into the modules'
+    flash, as ``vtt firmware deploy`` does on the robot, and powers the robot up
+    again with it (the same seed: the same robot); once the run has started, only
+    the gains can change, over the radio.
     """
 
     def __init__(
@@ -544,7 +551,12 @@ class EmulatorBackend(Backend):
         faults: Faults | None = None,
         **bridge_options: Any,
     ) -> None:
-        params = params or SimParams()
+        self._build = (scene, params or SimParams(), seed, faults, bridge_options)
+        self._started = False
+        self._power_up(self._build[1])
+
+    def _power_up(self, params: SimParams) -> None:
+        scene, _, seed, faults, bridge_options = self._build
         self.emulator = Emulator(scene, params, seed, faults=faults)
         try:
             self.bridge = HardwareBackend(
@@ -576,27 +588,38 @@ class EmulatorBackend(Backend):
         self.bridge.write(commands)
 
     def advance(self, duration: float) -> None:
+        self._started = True
         self.bridge.advance(duration)
 
     def stop(self) -> None:
         self.bridge.stop()
 
-    def configure_modules(self, settings: Mapping[str, Any]) -> None:
-        self.bridge.configure_modules(settings)
+    def configure(self, settings: ModuleSettings) -> None:
+        if self._started:
+            self.bridge.configure(settings)
+            return
+        params = self.emulator.params
+        overrides = module_overrides(settings, params.plant.actuator)
+        params = replace(params, module={**params.module, **overrides})
+        self.close()
+        self._power_up(params)
 
-    def reset_faults(self, members: tuple[str, ...] | None = None) -> None:
-        self.bridge.reset_faults(members)
+    def reset_faults(self, members: Sequence[str] | None = None, mask: int = STATUS_FAULTS) -> None:
+        self.bridge.reset_faults(members, mask)
 
-    def tare(self, members: tuple[str, ...] | None = None) -> None:
+    def tare(self, members: Sequence[str] | None = None) -> None:
         self.bridge.tare(members)
 
     def zero_length(self, lengths: Mapping[str, float]) -> None:
         self.bridge.zero_length(lengths)
 
+    def record_columns(self) -> tuple[Column, ...]:
+        return self.emulator.plant.record_columns()
+
     def record(self) -> dict[str, Any]:
         return self.emulator.plant.record()
 
-    def link_statistics(self) -> dict[str, Any]:
+    def link_statistics(self) -> LinkStatistics:
         return self.bridge.link_statistics()
 
     def close(self) -> None:

@@ -19,7 +19,7 @@ def cmd_sim_export(args: argparse.Namespace) -> None:
 
 
 def cmd_sim_snapshot(args: argparse.Namespace) -> None:
-    from vtt.signals import MemberCommand
+    from vtt.core.signals import MemberCommand
     from vtt.sim.backend import SimBackend
     from vtt.sim.render import TrussRenderer
     from vtt.sim.scene import Scene

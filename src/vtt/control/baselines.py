@@ -30,7 +30,7 @@ from scipy.optimize import lsq_linear
 from vtt.control.config import ControllerConfig
 from vtt.control.hybrid import TrussController, commanded_node_force
 from vtt.control.reference import Reference
-from vtt.signals import Command
+from vtt.core.signals import Command, ModuleSettings
 from vtt.truss.kinematics import cholesky_inverse_factor
 from vtt.truss.model import Truss
 from vtt.truss.statics import GRAM_CONDITION_LIMIT
@@ -246,7 +246,6 @@ class VttPlusController(TrussController):
             J = pose.extra["rates"] = pose.statics.rigidity_rows()
         return J @ V  # eq. (3): L̇_des = J Ṗ_des
 
-    @staticmethod
-    def module_settings() -> dict[str, object]:
-        """Module-side settings this controller relies on."""
-        return {"dead_zone_compensation": True}
+    def module_settings(self) -> ModuleSettings:
+        """Module-side settings this controller relies on: dead-zone compensation."""
+        return ModuleSettings(dead_zone_compensation=True)

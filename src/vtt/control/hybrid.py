@@ -13,13 +13,20 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import replace
 
 import numpy as np
 
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
+from vtt.core.signals import (
+    Command,
+    ControllerDiagnostics,
+    MemberCommand,
+    ModuleSettings,
+    Observation,
+)
 from vtt.errors import ControlError, VttError
-from vtt.signals import Command, MemberCommand, Observation
 from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
 from vtt.truss.model import Truss
 from vtt.truss.statics import NodeStatics, weight_vector
@@ -148,6 +155,7 @@ class TrussController:
         self._weights = weights  # W_k of the controlled nodes, in eq. (4) [N]
         self._compensated = weights if config.weight_compensation else np.zeros_like(weights)
         self._no_rates = np.zeros(self._force_members.size)
+        self._template = ControllerDiagnostics.empty(truss.num_nodes, len(self._nodes))
         self.reset()
 
     def reset(self) -> None:
@@ -156,6 +164,14 @@ class TrussController:
         self._hold_lengths: np.ndarray | None = None
         self._hold_commands: dict[str, MemberCommand] = {}
         self._last: Command | None = None
+
+    def diagnostics_template(self) -> ControllerDiagnostics:
+        """The diagnostics of a tick that computed nothing (all NaN), shaped as every tick's."""
+        return self._template
+
+    def module_settings(self) -> ModuleSettings:
+        """Module-side settings this controller relies on (the runner applies them): none."""
+        return ModuleSettings()
 
     # --- hooks ------------------------------------------------------------------------------
     def node_force_commands(
@@ -210,7 +226,8 @@ class TrussController:
                 for i, name in self._held_members
             }
         if reference.length_control:
-            return self._remember(self._length_command(P, reference), P, pose.fk.residual)
+            command = self._length_command(P, pose.fk.residual, reference)
+            return self._remember(command, P, pose.fk.residual)
         statics = pose.statics
         measured = statics.node_forces(forces[statics.members], self._weights)
         nodes = self.config.controlled_nodes
@@ -227,17 +244,11 @@ class TrussController:
             limits = self.truss.force_limits[members]
             hit = np.isclose(member_forces, limits[:, 0]) | np.isclose(member_forces, limits[:, 1])
             saturated = tuple(self.truss.member_names[i] for i in members[hit])
-        info = {
-            "node_positions": P.copy(),
-            "fk_residual": pose.fk.residual,
-            "F_cmd": F_cmd,
-            "F_meas": measured,
-            "P_des": P_des,
-            "F_des": F_des,
-            "force_scale": scale,
-        }
+        diagnostics = ControllerDiagnostics(
+            P.copy(), pose.fk.residual, F_cmd, measured, P_des, F_des, scale, ""
+        )
         self.after_step(scale)
-        return self._remember(Command(commands, saturated, True, info), P, pose.fk.residual)
+        return self._remember(Command(commands, saturated, True, diagnostics), P, pose.fk.residual)
 
     def after_step(self, scale: float) -> None:
         """Hook run after a valid tick with the limit scale applied (integrator anti-windup)."""
@@ -292,7 +303,7 @@ class TrussController:
             commands[name] = MemberCommand.length_mode(target)
         return commands
 
-    def _length_command(self, P: np.ndarray, reference: Reference) -> Command:
+    def _length_command(self, P: np.ndarray, residual: float, reference: Reference) -> Command:
         """Pure length control: every member to the lengths of the reference pose.
 
         The pose moves the controlled nodes only; the members away from them hold
@@ -313,7 +324,8 @@ class TrussController:
             m: MemberCommand.length_mode(v)
             for m, v in zip(self.truss.member_names, lengths.tolist(), strict=True)
         }
-        return Command(commands, (), True, {"node_positions": P.copy()})
+        diagnostics = replace(self._template, node_positions=P.copy(), fk_residual=residual)
+        return Command(commands, (), True, diagnostics)
 
     def _remember(self, command: Command, P: np.ndarray, residual: float) -> Command:
         self._last = command
@@ -321,11 +333,12 @@ class TrussController:
 
     def _hold(self, reason: str) -> Command:
         """Keep the last valid command, flagged; before any, hold every member still."""
+        diagnostics = replace(self._template, rejected=reason)
         if self._last is not None:
             last = self._last
-            return Command(last.members, last.saturated, False, {"rejected": reason})
+            return Command(last.members, last.saturated, False, diagnostics)
         commands = {m: MemberCommand.hold() for m in self.truss.member_names}
-        return Command(commands, (), False, {"rejected": reason})
+        return Command(commands, (), False, diagnostics)
 
 
 class PaperController(TrussController):

@@ -18,13 +18,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from vtt.backends.runner import Recording, run
 from vtt.control.config import CONTROL_PERIOD
+from vtt.core.recorder import Recording
+from vtt.core.runner import run
+from vtt.core.signals import (
+    Command,
+    Diagnostics,
+    MemberCommand,
+    ModuleSettings,
+    Observation,
+    signal,
+)
 from vtt.experiments.common import (
     TrialResult,
     TrialSpec,
@@ -32,8 +42,12 @@ from vtt.experiments.common import (
     scene_options,
     trial_metadata,
 )
-from vtt.experiments.force_response import finite_or_none, ramp_hold_duration, ramp_hold_metrics
-from vtt.signals import Command, MemberCommand, Observation
+from vtt.experiments.force_response import (
+    MEASURED_FORCE,
+    finite_or_none,
+    ramp_hold_duration,
+    ramp_hold_metrics,
+)
 from vtt.sim.backend import SimBackend, SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss import parameters as hw
@@ -93,27 +107,40 @@ def bench_scene(sim: SimParams) -> Scene:
     return Scene(bench_truss(), load_cells=(ExternalLoadCell(CELL, "n1"),), **scene_options(sim))
 
 
+@dataclass(frozen=True)
+class RampDiagnostics(Diagnostics):
+    """The bench ramp's set point on each tick."""
+
+    ramp_setpoint: float = signal("N", "ramp set point above the force at the ramp's start")
+
+
 class BenchRamp:
     """The bench's command: hold, then a force-mode ramp from the measured force.
 
     Mode switches are bumpless from 0 PWM, so force mode starts at the force the
     member's own cell reads and the set point ramps from there (``info`` records
-    the ramp, tared: ``ramp_setpoint`` [N]).
+    the ramp, tared, in its diagnostics: ``ramp_setpoint`` [N]).
     """
 
     def __init__(self, target: float, rate: float = RAMP_RATE, settle: float = SETTLE_TIME):
         self.target, self.rate, self.settle = target, rate, settle
         self.start_force: float | None = None
 
+    def diagnostics_template(self) -> RampDiagnostics:
+        return RampDiagnostics(math.nan)
+
+    def module_settings(self) -> ModuleSettings:
+        return ModuleSettings()
+
     def step(self, observation: Observation, reference: Any, dt: float) -> Command:
         t = observation.time
         if t < self.settle - 1e-9:
-            return Command({MEMBER: MemberCommand.hold()}, info={"ramp_setpoint": 0.0})
+            return Command({MEMBER: MemberCommand.hold()}, diagnostics=RampDiagnostics(0.0))
         if self.start_force is None:
             self.start_force = observation.modules[MEMBER].force
         ramp = min(self.rate * (t - self.settle), self.target)
         command = MemberCommand.force_mode(self.start_force + ramp)
-        return Command({MEMBER: command}, info={"ramp_setpoint": ramp})
+        return Command({MEMBER: command}, diagnostics=RampDiagnostics(ramp))
 
 
 def tared(recording: Recording, axis: np.ndarray, settle: float) -> np.ndarray:
@@ -140,7 +167,7 @@ def run_bench(
     duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
     recording = run(controller, backend, lambda t: None, duration, CONTROL_PERIOD, metadata)
     force = tared(recording, np.array([0.0, 0.0, 1.0]), SETTLE_TIME)
-    recording.signals["measured_force"] = force
+    recording.add(MEASURED_FORCE, force)
     metrics = ramp_hold_metrics(recording["time"], force, target, RAMP_RATE, SETTLE_TIME)
     metrics["saturated"] = bool(np.any(recording["saturated"]))
     metrics["pwm_saturated"] = bool(np.any(np.abs(recording["pwm"]) >= 1.0))

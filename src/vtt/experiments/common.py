@@ -2,7 +2,7 @@
 
 An experiment is a module with five module-level functions (:class:`Experiment`):
 ``trials`` lists its :class:`TrialSpec` s, ``run_trial`` runs one in the digital
-twin and saves its :class:`~vtt.backends.runner.Recording`, ``summarize`` turns
+twin and saves its :class:`~vtt.core.runner.Recording`, ``summarize`` turns
 its results into its section of ``summary.json``, ``figures`` draws them and
 ``report_section`` writes its Markdown. :func:`reproduce` runs every registered
 experiment over several processes and writes, under the output directory::
@@ -314,9 +314,9 @@ def controller_and_twin(
 ) -> tuple[Any, Any]:
     """The controller called ``name`` and a digital twin to run it on.
 
-    The module settings the controller relies on (vtt-plus's dead-zone
-    compensation) are applied to the twin's modules; ``grasp_nodes`` go to the
-    ``length`` controller, the one that needs them.
+    The runner applies the module settings the controller relies on (vtt-plus's
+    dead-zone compensation); ``grasp_nodes`` go to the ``length`` controller, the
+    one that needs them.
     """
     from vtt.control.registry import make_controller
     from vtt.sim.backend import SimBackend
@@ -324,9 +324,6 @@ def controller_and_twin(
     options = {"grasp_nodes": tuple(grasp_nodes)} if name == "length" and grasp_nodes else {}
     controller = make_controller(name, truss, config, **options)
     backend = SimBackend(scene, sim, seed=seed)
-    module_settings = getattr(controller, "module_settings", None)
-    if module_settings is not None:
-        backend.configure_modules(module_settings())
     return controller, backend
 
 

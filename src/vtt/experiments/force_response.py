@@ -26,6 +26,14 @@ from typing import Any
 
 import numpy as np
 
+from vtt.core.recorder import Column
+
+#: The tared force along the ramp's axis, added to a ramp trial's recording after the run.
+MEASURED_FORCE = Column("measured_force", (), "float64", "N", "tared force along the ramp axis")
+
+#: The ramp's set point (tared), in a ramp trial's recording.
+RAMP_SETPOINT = Column("ramp_setpoint", (), "float64", "N", "ramp set point above the tare")
+
 #: Time after the set point reaches its target before the hold phase is measured [s].
 HOLD_SETTLE_TIME = 1.0
 

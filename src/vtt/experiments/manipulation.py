@@ -59,12 +59,12 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from vtt.backends.runner import run
 from vtt.control.config import CONTROL_PERIOD, K_INT, ControllerConfig
 from vtt.control.grasp import GraspReference, grasp_axis, grasp_force, grasp_width
 from vtt.control.reference import Reference
 from vtt.control.sequences import PAPER_FORCE_RAMP_RATE
 from vtt.control.trajectories import PAPER_TRAJECTORIES, ForceRamp, paper_trajectory
+from vtt.core.runner import run
 from vtt.experiments.common import (
     TrialResult,
     TrialSpec,

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vtt.backends.runner import Recording
 from vtt.control.grasp import grasp_axis, grasp_force
+from vtt.core.recorder import Recording
 from vtt.errors import VttError
 from vtt.experiments.common import TrialResult
 from vtt.sim.scene import Scene

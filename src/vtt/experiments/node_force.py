@@ -25,9 +25,10 @@ from typing import Any
 
 import numpy as np
 
-from vtt.backends.runner import Recording, run
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.reference import Reference
+from vtt.core.recorder import Recording
+from vtt.core.runner import run
 from vtt.experiments.common import (
     TrialResult,
     TrialSpec,
@@ -36,7 +37,13 @@ from vtt.experiments.common import (
     scene_options,
     trial_metadata,
 )
-from vtt.experiments.force_response import finite_or_none, ramp_hold_duration, ramp_hold_metrics
+from vtt.experiments.force_response import (
+    MEASURED_FORCE,
+    RAMP_SETPOINT,
+    finite_or_none,
+    ramp_hold_duration,
+    ramp_hold_metrics,
+)
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss.library import TARGET_NODES, configuration
@@ -110,10 +117,10 @@ def run_node_force(
     window = (t >= SETTLE_TIME - TARE_WINDOW) & (t < SETTLE_TIME)
     tare = float(np.mean(along[window]))
     force = along - tare
-    recording.signals["measured_force"] = force
-    recording.signals["ramp_setpoint"] = np.array([
+    recording.add(MEASURED_FORCE, force)
+    recording.add(RAMP_SETPOINT, np.array([
         0.0 if x < SETTLE_TIME else min(RAMP_RATE * (x - SETTLE_TIME), target) for x in t
-    ])  # fmt: skip
+    ]))  # fmt: skip
     metrics = ramp_hold_metrics(t, force, target, RAMP_RATE, SETTLE_TIME)
     metrics["tare"] = tare
     metrics["saturated"] = bool(np.any(recording["saturated"]))

@@ -55,7 +55,6 @@ from typing import Any
 
 import numpy as np
 
-from vtt.backends.runner import run
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.grasp import grasp_axis, grasp_force, grasp_width, squeeze_forces
 from vtt.control.reference import Reference
@@ -69,6 +68,7 @@ from vtt.control.sequences import (
     octahedron_transfer,
 )
 from vtt.control.trajectories import minimum_jerk_profile
+from vtt.core.runner import run
 from vtt.experiments.common import (
     TrialResult,
     TrialSpec,

@@ -8,7 +8,7 @@ Two layers, so the emulator can put the real firmware between them:
 - :class:`SimBackend`: the plant plus one :class:`vttmod.module.MemberModule`
   per member (the firmware's own state machine, at its own rate, on its own
   sensor data) and a radio link each way per module. It implements
-  :class:`vtt.backends.base.Backend`, like the hardware bridge.
+  :class:`vtt.core.backend.Backend`, like the hardware bridge.
 
 Time: the plant advances in module periods; within one period every module
 holds its PWM, the actuators' extension rates are fixed, and MuJoCo integrates
@@ -17,25 +17,27 @@ the rest lengths and the nodes over several physics steps in one call.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import mujoco
 import numpy as np
 
-from vtt.backends.base import Backend
-from vtt.backends.runner import check_period
+from vtt.core.backend import Backend, LinkStatistics, MemberLink, unsupported
+from vtt.core.recorder import Column
+from vtt.core.runner import check_period
+from vtt.core.signals import MemberCommand, ModuleSettings, ModuleState, Observation
 from vtt.errors import BackendError, SimulationError
-from vtt.signals import MemberCommand, ModuleState, Observation
 from vtt.sim.actuator import SpiralZipperParams, extension_rate
 from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.mjcf import SceneIndex, build_model, reset
 from vtt.sim.scene import Scene
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
 from vtt.sim.stability import DivergenceMonitor, check_timestep
-from vttmod.member_loop import LOOP_PERIOD_S
-from vttmod.modes import MODE_HOLD
+from vttmod.member_loop import DEAD_ZONE_PWM, LOOP_PERIOD_S
+from vttmod.modes import MODE_HOLD, STATUS_FAULTS
 from vttmod.module import MemberModule, ModuleConfig
 from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state
 
@@ -192,6 +194,26 @@ class TrussPlant:
             "free_speed": self.params.actuator.free_speed,
         }
 
+    def record_columns(self) -> tuple[Column, ...]:
+        """The columns of :meth:`record`: true node positions, member forces and lengths,
+        rest lengths, each box's position, each external load cell's force."""
+        nodes, members = self.scene.truss.num_nodes, len(self.member_names)
+        columns = [
+            Column("true_node_positions", (nodes, 3), "float64", "m", "node positions (physics)"),
+            Column("true_member_forces", (members,), "float64", "N", "member forces (physics)"),
+            Column("true_member_lengths", (members,), "float64", "m", "member lengths (physics)"),
+            Column("rest_lengths", (members,), "float64", "m", "actuators' rest lengths"),
+        ]
+        for name in self.index.box_bodies:
+            columns.append(
+                Column(f"box_{name}_position", (3,), "float64", "m", f"centre of box {name}")
+            )
+        for name in self.index.load_cells:
+            columns.append(
+                Column(f"load_cell_{name}", (3,), "float64", "N", f"force on load cell {name}")
+            )
+        return tuple(columns)
+
     def record(self) -> dict[str, Any]:
         """True signals for the recorder: node positions, member forces, boxes, load cells."""
         out: dict[str, Any] = {
@@ -205,6 +227,18 @@ class TrussPlant:
         for name in self.index.load_cells:
             out[f"load_cell_{name}"] = self.index.load_cell_force(self.data, name)
         return out
+
+
+def module_overrides(settings: ModuleSettings, actuator: SpiralZipperParams) -> dict[str, float]:
+    """``settings`` as :class:`~vttmod.module.ModuleConfig` values for the twin's modules:
+    dead-zone compensation on sets the dead-zone PWM to the actuator's break-away PWM."""
+    values: dict[str, float] = {}
+    for name, value in settings.given().items():
+        if name == "dead_zone_compensation":
+            values["dead_zone_pwm"] = actuator.breakaway_pwm if value else DEAD_ZONE_PWM
+        else:
+            values[name] = value
+    return values
 
 
 def _state_of(module: MemberModule) -> ModuleState:
@@ -253,21 +287,41 @@ class SimBackend(Backend):
             module.tick(0.0, int(r), int(c))  # first reading: length and force known
         self.modules = modules
 
-    def configure_modules(self, settings: Mapping[str, Any]) -> None:
-        """Apply module settings before the run: :class:`ModuleConfig` keys, and
-        ``dead_zone_compensation`` (True sets each module's dead-zone PWM to the
-        break-away PWM identified for the actuator)."""
+    def configure(self, settings: ModuleSettings) -> None:
+        """Apply module settings, before the run starts (the modules are rebuilt with them);
+        once it has, only settings the modules already have are accepted."""
+        overrides = module_overrides(settings, self.params.plant.actuator)
         if self._started:
-            raise BackendError("configure the modules before the run starts")
-        settings = dict(settings)
-        if settings.pop("dead_zone_compensation", False):
-            settings["dead_zone_pwm"] = self.params.plant.actuator.breakaway_pwm
+            config = self.modules[0].config
+            for key, value in overrides.items():
+                if getattr(config, key) != value:
+                    name = "dead_zone_compensation" if key == "dead_zone_pwm" else key
+                    raise unsupported(name, "the run has started; configure before advancing")
+            return
         try:
-            self._build_modules({**self.params.module, **settings})
+            self._build_modules({**self.params.module, **overrides})
         except ValueError as exc:
             raise BackendError(f"bad module settings: {exc}") from exc
-        self.params = replace(self.params, module={**self.params.module, **settings})
+        self.params = replace(self.params, module={**self.params.module, **overrides})
         self._host_states = [_state_of(m) for m in self.modules]
+
+    # The lab's operations go straight to the modules (not over the simulated radio),
+    # like the stop path: their frames are sent with retries on the robot.
+    def tare(self, members: Sequence[str] | None = None) -> None:
+        for name in self.check_members(members):
+            self.modules[self._member_index[name]].tare()
+
+    def zero_length(self, lengths: Mapping[str, float]) -> None:
+        self.check_members(tuple(lengths))
+        for name, length in lengths.items():
+            self.modules[self._member_index[name]].zero_length(float(length))
+
+    def reset_faults(self, members: Sequence[str] | None = None, mask: int = STATUS_FAULTS) -> None:
+        for name in self.check_members(members):
+            module = self.modules[self._member_index[name]]
+            kept = module.faults & ~mask & STATUS_FAULTS
+            module.reset()
+            module.faults = kept
 
     # --- Backend ------------------------------------------------------------------------
     @property
@@ -343,11 +397,24 @@ class SimBackend(Backend):
     def record(self) -> dict[str, Any]:
         return self.plant.record()
 
-    def link_statistics(self) -> dict[str, Any]:
-        """Loss and latency of each direction of the radio link (None for an ideal link)."""
+    def record_columns(self) -> tuple[Column, ...]:
+        return self.plant.record_columns()
+
+    def link_statistics(self) -> LinkStatistics:
+        """Per member: states received and lost on the way up, the fraction of commands
+        lost on the way down, and the median and 95th percentile of the down plus up
+        delays [s]; an ideal link (``link=None``) loses nothing and takes no time."""
+        names = self.member_names
         if self._down is None or self._up is None:
-            return {}
-        return {
-            "down": [self._down.statistics(i) for i in range(self._down.n)],
-            "up": [self._up.statistics(i) for i in range(self._up.n)],
-        }
+            states = self._ticks // self._report_every
+            return LinkStatistics({n: MemberLink(states, 0, 0.0, 0.0, 0.0) for n in names})
+        members = {}
+        for i, name in enumerate(names):
+            down, up = self._down.statistics(i), self._up.statistics(i)
+            delays = [float(np.percentile(link.latencies, q)) if link.latencies.size else math.nan
+                      for link in (down, up) for q in (50, 95)]  # fmt: skip
+            members[name] = MemberLink(
+                up.delivered - up.duplicated, up.lost, down.loss_rate,
+                delays[0] + delays[2], delays[1] + delays[3],
+            )  # fmt: skip
+        return LinkStatistics(members)

@@ -1,0 +1,9 @@
+"""The core layer: the seam between controllers, experiments and every backend.
+
+:mod:`vtt.core.signals` (the typed records: observations, commands, module
+settings, controller diagnostics), :mod:`vtt.core.backend` (the interface the
+simulator, the emulator and the hardware bridge implement),
+:mod:`vtt.core.recorder` (declared columns, recordings), :mod:`vtt.core.runner`
+(the control loop) and :mod:`vtt.core.mock` (a backend without physics). Imports
+neither MuJoCo nor serial.
+"""

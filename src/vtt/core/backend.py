@@ -1,0 +1,162 @@
+"""The one interface to a truss robot, real or simulated.
+
+The simulator, the hardware bridge and the emulator implement :class:`Backend`
+(and :class:`~vtt.core.mock.MockBackend` for tests); switching from simulation
+to hardware is changing the backend's name. A backend owns time: the runner
+asks it to ``advance`` by one control period, reads the module states, hands
+them to the controller and writes its commands back. Besides that loop the
+interface carries what a lab does with the robot: stop, tare the load cells,
+zero the lengths, reset latched faults, apply module settings and read the
+link's statistics.
+"""
+
+from __future__ import annotations
+
+import abc
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+from vtt.core.recorder import Column
+from vtt.core.signals import MemberCommand, ModuleSettings, Observation
+from vtt.errors import BackendError, UnsupportedSettingError
+from vttmod.modes import STATUS_FAULTS
+
+
+@dataclass(frozen=True)
+class MemberLink:
+    """The link to one member module as the host sees it so far.
+
+    Attributes:
+        states_received: State reports the host received.
+        states_lost: State reports lost on the way (never arrived).
+        command_loss: Fraction of the command frames lost on the way to the module
+            (NaN when the backend cannot tell: the real radio does not say).
+        round_trip_median: Median time from a command to the first state reporting it
+            [s] (on the twin: the median delay down plus the median delay up); NaN
+            before any.
+        round_trip_p95: 95th percentile of the same [s]; NaN before any.
+        welcomes: Sessions the host opened with the module (its boots it has seen).
+    """
+
+    states_received: int
+    states_lost: int
+    command_loss: float = math.nan
+    round_trip_median: float = math.nan
+    round_trip_p95: float = math.nan
+    welcomes: int = 0
+
+    @property
+    def state_loss(self) -> float:
+        """Lost / sent state reports (NaN before any)."""
+        total = self.states_received + self.states_lost
+        return self.states_lost / total if total else math.nan
+
+
+@dataclass(frozen=True)
+class LinkStatistics:
+    """The host's link to the robot so far.
+
+    Attributes:
+        members: Per member name, its :class:`MemberLink`.
+        counters: The backend's own counters of the chain, by name (the master's
+            frames, the serial decoder's bad CRCs, frames rejected...); each
+            backend always gives the same names.
+    """
+
+    members: Mapping[str, MemberLink]
+    counters: Mapping[str, int] = field(default_factory=dict)
+
+
+def unsupported(setting: str, why: str) -> UnsupportedSettingError:
+    """The error a backend raises for a module setting it cannot apply."""
+    return UnsupportedSettingError(f"module setting '{setting}' cannot be applied: {why}")
+
+
+class Backend(abc.ABC):
+    """Read module states, write member commands, advance time; and what a lab does
+    with the modules besides (stop, tare, zero lengths, reset faults, settings)."""
+
+    #: Smallest time step of the backend [s]; the control period must be a whole multiple.
+    timestep: float
+
+    @property
+    @abc.abstractmethod
+    def member_names(self) -> tuple[str, ...]:
+        """Names of the members (modules) this backend drives, in truss order."""
+
+    @property
+    @abc.abstractmethod
+    def time(self) -> float:
+        """Backend time [s] (simulated time, or host time since the start on hardware)."""
+
+    @abc.abstractmethod
+    def read(self) -> Observation:
+        """The latest state of every module."""
+
+    @abc.abstractmethod
+    def write(self, commands: Mapping[str, MemberCommand]) -> None:
+        """Send one command per member name (members left out keep their last command)."""
+
+    @abc.abstractmethod
+    def advance(self, duration: float) -> None:
+        """Let ``duration`` [s] of time pass (simulate it, or wait for it on hardware)."""
+
+    @abc.abstractmethod
+    def configure(self, settings: ModuleSettings) -> None:
+        """Apply ``settings`` to every module, all of it or nothing: a field the backend
+        cannot apply raises :class:`~vtt.errors.UnsupportedSettingError` naming it."""
+
+    @abc.abstractmethod
+    def tare(self, members: Sequence[str] | None = None) -> None:
+        """Make the present load-cell reading of ``members`` (default all) read 0 N."""
+
+    @abc.abstractmethod
+    def zero_length(self, lengths: Mapping[str, float]) -> None:
+        """The present tooth count of each member named reads as its given length [m]."""
+
+    @abc.abstractmethod
+    def reset_faults(self, members: Sequence[str] | None = None, mask: int = STATUS_FAULTS) -> None:
+        """Clear the latched faults ``mask`` of ``members`` (default all); they hold until
+        their next command."""
+
+    @abc.abstractmethod
+    def link_statistics(self) -> LinkStatistics:
+        """Loss and delays of the link to each module so far."""
+
+    def stop(self) -> None:
+        """Put every module in hold (PWM 0). Must always reach the modules."""
+        self.write({name: MemberCommand.hold() for name in self.member_names})
+
+    def record_columns(self) -> tuple[Column, ...]:
+        """The extra signals :meth:`record` gives on every tick (true positions,
+        contacts...), declared before the run; none by default."""
+        return ()
+
+    def record(self) -> Mapping[str, Any]:
+        """This tick's value of each of :meth:`record_columns`."""
+        return {}
+
+    def close(self) -> None:  # noqa: B027 - most backends have nothing to release
+        """Release the backend's resources."""
+
+    def __enter__(self) -> Backend:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        try:
+            self.stop()
+        finally:
+            self.close()
+
+    # --- helpers for implementations ---------------------------------------------------------
+    def check_members(self, names: Sequence[str] | None) -> tuple[str, ...]:
+        """``names`` (default: every member) as a tuple; unknown names raise naming them."""
+        if names is None:
+            return self.member_names
+        names = tuple(names)
+        unknown = sorted(set(names) - set(self.member_names))
+        if unknown:
+            raise BackendError(f"unknown members {unknown}; members: {list(self.member_names)}")
+        return names

@@ -1,0 +1,167 @@
+"""Drive any controller against any backend at the controller's rate, recording every signal.
+
+Pacing lives here, not in controllers: the runner applies the controller's
+module settings to the backend, declares every column of the recording (the
+modules' states, the commands, the controller's diagnostics, the backend's own
+signals), then each tick reads the module states, asks the controller for a
+command, writes it, records the row, and advances the backend by one control
+period. Whatever happens, the modules are put in hold at the end.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, Protocol
+
+from vtt.core.backend import Backend
+from vtt.core.recorder import Column, Recorder, Recording, RowSink, diagnostics_columns
+from vtt.core.signals import Command, Diagnostics, ModuleSettings, Observation
+from vtt.errors import BackendError, RecordingError
+
+#: Relative slack when checking that the control period is a whole multiple of the step.
+MULTIPLE_TOL = 1e-9
+
+
+class Controller(Protocol):
+    """What the runner needs of a controller: a pure ``step``, the shape of its
+    diagnostics, and the module settings it relies on."""
+
+    def step(self, observation: Observation, reference: Any, dt: float) -> Command: ...
+
+    def diagnostics_template(self) -> Diagnostics:
+        """An instance of the diagnostics every ``step`` gives, with their shapes."""
+        ...
+
+    def module_settings(self) -> ModuleSettings:
+        """Module settings the controller relies on (applied by the runner)."""
+        ...
+
+
+def check_period(control_period: float, timestep: float) -> int:
+    """Number of backend steps per control period; refuses a period that is not a multiple."""
+    if not (control_period > 0 and math.isfinite(control_period)):
+        raise BackendError(
+            f"control period must be a positive number of seconds, got {control_period}"
+        )
+    ratio = control_period / timestep
+    steps = round(ratio)
+    if steps < 1 or abs(ratio - steps) > MULTIPLE_TOL * max(1.0, ratio):
+        lower = max(1, math.floor(ratio)) * timestep
+        raise BackendError(
+            f"control period {control_period} s is not a whole multiple of the backend step "
+            f"{timestep} s; use e.g. {lower:g} s or {(math.floor(ratio) + 1) * timestep:g} s"
+        )
+    return steps
+
+
+def module_columns(members: int) -> tuple[Column, ...]:
+    """The columns of the module states and the commands, for ``members`` members."""
+    per = (members,)
+    return (
+        Column("time", (), "float64", "s", "backend time since the run started"),
+        Column("length", per, "float64", "m", "member length the module reports"),
+        Column("force", per, "float64", "N", "load-cell force the module reports, + pushes"),
+        Column("pwm", per, "float64", "PWM", "motor command in [-1, 1], + extends"),
+        Column("mode", per, "int64", "", "module mode (vttmod.modes.MODE_*)"),
+        Column("status", per, "int64", "bits", "module status (vttmod.modes.STATUS_*)"),
+        Column("cmd_mode", per, "int64", "", "commanded mode, -1 where none was given"),
+        Column("cmd_force", per, "float64", "N", "commanded force (NaN unless force mode)"),
+        Column("cmd_length", per, "float64", "m", "commanded length (NaN unless length mode)"),
+        Column("saturated", per, "bool", "", "the member's force command was limited"),
+        Column("cmd_valid", (), "bool", "", "the controller accepted the tick's input"),
+    )
+
+
+def run_columns(controller: Controller, backend: Backend) -> tuple[Column, ...]:
+    """Every column a run of ``controller`` on ``backend`` records, in order."""
+    return (
+        module_columns(len(backend.member_names))
+        + diagnostics_columns(controller.diagnostics_template())
+        + tuple(backend.record_columns())
+    )
+
+
+def _row(
+    t: float, obs: Observation, cmd: Command, members: tuple[str, ...], extra: Mapping[str, Any]
+) -> dict[str, Any]:
+    """One tick's values of every column (the module and command columns first)."""
+    modules = obs.modules
+    length, force, pwm, mode, status, _ = zip(*[modules[m] for m in members], strict=True)
+    commands = [cmd.members.get(m) for m in members]
+    row: dict[str, Any] = {
+        "time": t,
+        "length": length,
+        "force": force,
+        "pwm": pwm,
+        "mode": mode,
+        "status": status,
+        "cmd_mode": [c.mode if c else -1 for c in commands],
+        "cmd_force": [c.force if c else math.nan for c in commands],
+        "cmd_length": [c.length if c else math.nan for c in commands],
+        "saturated": [m in cmd.saturated for m in members],
+        "cmd_valid": cmd.valid,
+    }
+    row.update(cmd.diagnostics.values())
+    row.update(extra)
+    return row
+
+
+def run(
+    controller: Controller,
+    backend: Backend,
+    reference: Callable[[float], Any],
+    duration: float,
+    control_period: float,
+    metadata: Mapping[str, Any] | None = None,
+    on_tick: Callable[[float, Observation, Command], bool | None] | None = None,
+    sinks: Sequence[RowSink] = (),
+) -> Recording:
+    """Run ``controller`` on ``backend`` for ``duration`` [s] at ``control_period`` [s].
+
+    The controller's :meth:`~Controller.module_settings` are applied to the backend
+    first. ``reference(t)`` gives the controller's reference at time ``t``;
+    ``on_tick`` may return True to stop the run early (e.g. a dropped object);
+    ``sinks`` get every row as it is recorded (a streaming log). Whatever happens,
+    the modules are put in hold at the end.
+    """
+    check_period(control_period, backend.timestep)
+    settings = controller.module_settings()
+    if settings.given():
+        backend.configure(settings)
+    template = controller.diagnostics_template()
+    columns = run_columns(controller, backend)
+    ticks = int(round(duration / control_period))
+    recorder = Recorder(columns, ticks)
+    meta = dict(metadata or {}, control_period=control_period)
+    members = backend.member_names
+    outputs: list[RowSink] = [recorder, *sinks]
+    opened: list[RowSink] = []
+    start = backend.time
+    try:
+        for sink in outputs:
+            sink.open(columns, meta)
+            opened.append(sink)
+        for _ in range(ticks):
+            obs = backend.read()
+            t = backend.time - start
+            cmd = controller.step(obs, reference(t), control_period)
+            if type(cmd.diagnostics) is not type(template):
+                raise RecordingError(
+                    f"the controller gave {type(cmd.diagnostics).__name__} diagnostics, "
+                    f"declared {type(template).__name__}"
+                )
+            backend.write(cmd.members)
+            row = _row(t, obs, cmd, members, backend.record())
+            for sink in outputs:
+                sink.write(row)
+            if on_tick is not None and on_tick(t, obs, cmd):
+                break
+            backend.advance(control_period)
+    finally:
+        try:
+            backend.stop()
+        finally:
+            for sink in opened:
+                sink.close()
+    return recorder.recording(members)

@@ -1,0 +1,250 @@
+"""The typed records that cross the seam between controllers, the runner and backends.
+
+A controller is a pure ``step(observation, reference, dt) -> Command``; a
+backend reads :class:`ModuleState` s and writes :class:`MemberCommand` s; a
+controller's :class:`ControllerDiagnostics` has the same fields on every tick
+(NaN where a tick did not compute them) and :class:`ModuleSettings` is what a
+controller asks of the modules. This module is the bottom of the core layer:
+it imports only the module logic's modes, so control builds these records
+without importing the rest of core (docs/design.md, layers).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any, ClassVar, NamedTuple
+
+import numpy as np
+
+from vtt.errors import ControlError
+from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH, MODE_NAMES, MODE_PWM
+
+
+class ModuleState(NamedTuple):
+    """What one member module reports (a named tuple: a backend builds one per module at
+    the report rate).
+
+    Attributes:
+        length: Member length from the tooth count [m].
+        force: Load-cell force [N], positive in compression (pushing the nodes apart).
+        pwm: Motor command in [-1, 1], positive extends.
+        mode: One of ``vttmod.modes.MODE_*``.
+        status: OR of ``vttmod.modes.STATUS_*`` bits.
+        time: Module clock at the measurement [s].
+    """
+
+    length: float
+    force: float
+    pwm: float = 0.0
+    mode: int = MODE_HOLD
+    status: int = 0
+    time: float = 0.0
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Everything a controller sees at one tick: module states by member name."""
+
+    time: float
+    modules: Mapping[str, ModuleState]
+
+
+@dataclass(frozen=True)
+class MemberCommand:
+    """One member's command.
+
+    Attributes:
+        mode: One of ``vttmod.modes.MODE_*``.
+        force: Force set point [N] (used in force mode).
+        length: Length set point [m] (used in length mode).
+        pwm: Open-loop PWM in [-1, 1] (used in PWM mode).
+        rate: Feed-forward extension rate [m/s] in force mode (0: none).
+    """
+
+    mode: int
+    force: float = math.nan
+    length: float = math.nan
+    pwm: float = 0.0
+    rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODE_NAMES:
+            raise ValueError(f"unknown mode {self.mode!r}; valid: {sorted(MODE_NAMES)}")
+
+    def wire(self) -> tuple[int, float, float]:
+        """(mode, set point, feed-forward rate) as a module receives it over the radio."""
+        if self.mode == MODE_FORCE:
+            return (MODE_FORCE, self.force, self.rate)
+        if self.mode == MODE_LENGTH:
+            return (MODE_LENGTH, self.length, 0.0)
+        if self.mode == MODE_PWM:
+            return (MODE_PWM, self.pwm, 0.0)
+        return (MODE_HOLD, 0.0, 0.0)
+
+    @classmethod
+    def hold(cls) -> MemberCommand:
+        return cls(MODE_HOLD)
+
+    @classmethod
+    def force_mode(cls, force: float, rate: float = 0.0) -> MemberCommand:
+        return cls(MODE_FORCE, force=float(force), rate=float(rate))
+
+    @classmethod
+    def force_modes(cls, forces: Iterable[float], rates: Iterable[float]) -> list[MemberCommand]:
+        """``[force_mode(f, rate=r) for f, r in zip(forces, rates)]`` [N, m/s], at half the cost.
+
+        A controller builds several each tick. The mode is valid by construction,
+        so the fields are written into each instance at once instead of one by one
+        through the frozen dataclass's guarded ``__setattr__``.
+        """
+        new = object.__new__
+        commands = []
+        for force, rate in zip(forces, rates, strict=True):
+            command = new(cls)
+            command.__dict__.update(
+                mode=MODE_FORCE, force=float(force), length=math.nan, pwm=0.0, rate=float(rate)
+            )
+            commands.append(command)
+        return commands
+
+    @classmethod
+    def length_mode(cls, length: float) -> MemberCommand:
+        return cls(MODE_LENGTH, length=float(length))
+
+    @classmethod
+    def pwm_mode(cls, pwm: float) -> MemberCommand:
+        return cls(MODE_PWM, pwm=float(pwm))
+
+
+def signal(unit: str, description: str) -> Any:
+    """A diagnostics field with its unit ("" for none) and description, for the recorder."""
+    return field(metadata={"unit": unit, "description": description})
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """Base of a controller's per-tick diagnostics: a dataclass whose fields are floats,
+    arrays of a fixed shape or strings, each declared with :func:`signal`.
+
+    A controller gives one instance on every tick, always of the same class and shapes
+    (its ``diagnostics_template()``), so the recorder declares the columns before the
+    first tick and never loses one.
+    """
+
+    def values(self) -> dict[str, Any]:
+        """Field name -> value, in declaration order."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+@dataclass(frozen=True)
+class NoDiagnostics(Diagnostics):
+    """Diagnostics of a controller that records none."""
+
+
+NO_DIAGNOSTICS = NoDiagnostics()
+
+
+def _nan_array(shape: tuple[int, ...]) -> np.ndarray:
+    out = np.full(shape, math.nan)
+    out.setflags(write=False)
+    return out
+
+
+@dataclass(frozen=True)
+class ControllerDiagnostics(Diagnostics):
+    """What a truss controller computed on one tick, N nodes and n controlled nodes.
+
+    Every field is present on every tick: NaN where the tick did not compute it
+    (a rejected input, or pure length control, which has no forces), and
+    ``rejected`` says why an input was refused ("" on an accepted tick).
+    """
+
+    node_positions: np.ndarray = signal("m", "node positions from the measured lengths (N, 3)")
+    fk_residual: float = signal("m", "RMS residual of the forward kinematics")
+    F_cmd: np.ndarray = signal("N", "commanded force of each controlled node, eq. (6) (n, 3)")
+    F_meas: np.ndarray = signal("N", "measured force of each controlled node, eq. (4) (n, 3)")
+    P_des: np.ndarray = signal("m", "reference position of each controlled node (n, 3)")
+    F_des: np.ndarray = signal("N", "reference force of each controlled node (n, 3)")
+    force_scale: float = signal("", "factor the limit rule applied to the member forces")
+    rejected: str = signal("", "why the tick's input was rejected; empty when accepted")
+
+    @classmethod
+    def empty(cls, nodes: int, controlled: int, rejected: str = "") -> ControllerDiagnostics:
+        """All NaN, shaped for ``nodes`` nodes and ``controlled`` controlled nodes."""
+        per_node = _nan_array((controlled, 3))
+        return cls(
+            _nan_array((nodes, 3)), math.nan, per_node, per_node, per_node, per_node,
+            math.nan, rejected,
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ModuleSettings:
+    """What a controller or a user asks of every member module; None leaves a field as
+    the module has it. Every backend applies each given field, or refuses the whole
+    set with :class:`vtt.errors.UnsupportedSettingError` naming the field it cannot.
+
+    Attributes:
+        force_kp: Force loop proportional gain, eq. (7) [PWM/N].
+        force_ki: Force loop integral gain, eq. (7) [PWM/(N s)].
+        length_kp: Length loop proportional gain [PWM/m].
+        length_ki: Length loop integral gain [PWM/(m s)].
+        dead_zone_compensation: Add the actuator's break-away PWM to the force loop's
+            output when it drives (True), or not (False).
+        force_limit: Over-force fault threshold [N].
+        watchdog_periods: Module ticks without a valid command before holding.
+    """
+
+    force_kp: float | None = None
+    force_ki: float | None = None
+    length_kp: float | None = None
+    length_ki: float | None = None
+    dead_zone_compensation: bool | None = None
+    force_limit: float | None = None
+    watchdog_periods: int | None = None
+
+    #: The fields that are gains of the modules' loops (sent in GAINS frames).
+    GAINS: ClassVar[tuple[str, ...]] = ("force_kp", "force_ki", "length_kp", "length_ki")
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if value is None:
+                continue
+            if f.name == "dead_zone_compensation":
+                ok = isinstance(value, bool)
+            elif f.name == "watchdog_periods":
+                ok = isinstance(value, int) and not isinstance(value, bool) and value >= 1
+            else:
+                ok = isinstance(value, (int, float)) and math.isfinite(value) and value >= 0
+            if not ok:
+                raise ControlError(f"module setting {f.name}={value!r} is not valid")
+
+    def given(self) -> dict[str, Any]:
+        """The fields that are set (not None), by name."""
+        return {
+            f.name: getattr(self, f.name) for f in fields(self) if getattr(self, f.name) is not None
+        }
+
+    def merged(self, other: ModuleSettings) -> ModuleSettings:
+        """These settings with ``other``'s given fields on top."""
+        return ModuleSettings(**{**self.given(), **other.given()})
+
+
+@dataclass(frozen=True)
+class Command:
+    """A controller's output for one tick.
+
+    Attributes:
+        members: Command per member name.
+        saturated: Members whose force command was limited (never silent).
+        valid: False when an input was rejected and the last valid command is held.
+        diagnostics: What the controller computed, the same fields on every tick.
+    """
+
+    members: Mapping[str, MemberCommand]
+    saturated: tuple[str, ...] = ()
+    valid: bool = True
+    diagnostics: Diagnostics = NO_DIAGNOSTICS
