@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vtt.backends.supervisor import LINK_TIMEOUT, Supervisor
-from vtt.signals import Command, MemberCommand, ModuleState, Observation
+from vtt.core.signals import Command, ControllerDiagnostics, MemberCommand, ModuleState, Observation
+from vtt.core.supervisor import LINK_TIMEOUT, Supervisor
 from vtt.tasks.io import load_task, task_from_dict, task_to_dict
 from vtt.tasks.library import find_task
 from vtt.tasks.session import run_task
@@ -30,7 +30,7 @@ def observation(t, **changes):
 
 
 GOOD = Command({m: MemberCommand.hold() for m in TRUSS.member_names})
-REJECTED = Command(GOOD.members, (), False, {"rejected": "invalid reference"})
+REJECTED = Command(GOOD.members, (), False, ControllerDiagnostics.empty(4, 1, "invalid reference"))
 
 
 def test_a_healthy_tick_raises_nothing_and_a_warning_bit_is_not_a_fault():

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vtt.backends.base import Backend
+from vtt.core.backend import Backend
 from vtt.errors import BackendError
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import Scene

@@ -9,7 +9,7 @@ from vtt.cli.common import add_command
 
 
 def cmd_export(args: argparse.Namespace) -> None:
-    from vtt.backends.runner import Recording
+    from vtt.core.recorder import Recording
     from vtt.core.runlog import read_log
 
     log = read_log(args.log)

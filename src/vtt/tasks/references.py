@@ -32,7 +32,14 @@ from vtt.control.trajectories import (
     minimum_jerk_profile,
     paper_trajectory,
 )
-from vtt.signals import Command, MemberCommand, Observation
+from vtt.core.signals import (
+    NO_DIAGNOSTICS,
+    Command,
+    Diagnostics,
+    MemberCommand,
+    ModuleSettings,
+    Observation,
+)
 from vtt.tasks.spec import (
     CircleMotion,
     GraspMotion,
@@ -148,6 +155,14 @@ class MemberRampController:
     def __init__(self, ramp: MemberForceRamp) -> None:
         self.ramp = ramp
         self.start_force: float | None = None
+
+    def diagnostics_template(self) -> Diagnostics:
+        """It records none."""
+        return NO_DIAGNOSTICS
+
+    def module_settings(self) -> ModuleSettings:
+        """It needs none."""
+        return ModuleSettings()
 
     def setpoint(self, t: float) -> float:
         """The ramp above the start force at time ``t`` [s] [N]."""

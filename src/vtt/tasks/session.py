@@ -22,14 +22,15 @@ from typing import Any, TextIO
 import numpy as np
 
 from vtt.backends.factory import ScriptedTwin, make_backend
-from vtt.backends.runner import Recording, _Recorder, check_period
-from vtt.backends.supervisor import FaultEvent, Supervisor
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
+from vtt.core.recorder import Column, Recorder, Recording
 from vtt.core.runlog import LogLayout, RunLog
+from vtt.core.runner import _row, check_period, run_columns
+from vtt.core.signals import Command, Diagnostics, MemberCommand
+from vtt.core.supervisor import FaultEvent, Supervisor
 from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
-from vtt.signals import Command, MemberCommand
 from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
 from vtt.tasks.references import Plan, plan
 from vtt.tasks.scene import task_scene, twin_params
@@ -111,8 +112,15 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-def _hold_command(members: tuple[str, ...]) -> Command:
-    return Command({m: MemberCommand.hold() for m in members}, (), True, {})
+#: The supervisor's columns, recorded on every tick beside the run's.
+SUPERVISOR_COLUMNS = (
+    Column("supervisor_held", (), "bool", "", "the supervisor holds every module"),
+    Column("supervisor_faults", (), "int64", "", "faults the supervisor saw in this tick"),
+)
+
+
+def _hold_command(members: tuple[str, ...], diagnostics: Diagnostics) -> Command:
+    return Command({m: MemberCommand.hold() for m in members}, (), True, diagnostics)
 
 
 def _controller(task: Task, the_plan: Plan, truss):
@@ -155,9 +163,12 @@ def run_task(
     faults = list(task.faults)
     members = robot.member_names
     period = CONTROL_PERIOD
-    recorder = _Recorder(members)
+    columns = run_columns(controller, robot) + SUPERVISOR_COLUMNS
+    recorder = Recorder(columns, int(round(run_time / period)))
     metadata = {"task": task.name, "backend": backend, "control_period": period}
+    recorder.open(columns, metadata)
     stream = _open_log(log, truss, task, metadata)
+    template = controller.diagnostics_template()
     wall_start = time.perf_counter()
     last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
     start = robot.time
@@ -193,9 +204,9 @@ def run_task(
 
     try:
         check_period(period, robot.timestep)
-        settings = getattr(controller, "module_settings", None)
-        if settings is not None:
-            robot.configure_modules(settings())
+        settings = controller.module_settings()
+        if settings.given():
+            robot.configure(settings)
         for _ in range(int(round(run_time / period))):
             if stop.requested:
                 break
@@ -211,7 +222,7 @@ def run_task(
                 tripped([e for e in [supervisor.backend_failed(t, "module_timeout", exc)] if e])
                 break
             command = (
-                _hold_command(members)
+                _hold_command(members, template)
                 if held
                 else controller.step(observation, the_plan.reference(t), period)
             )
@@ -221,12 +232,13 @@ def run_task(
                 if not held:
                     held = True
                     robot.stop()
-                    command = _hold_command(members)
+                    command = _hold_command(members, template)
             robot.write(command.members)
             extra = {**robot.record(), "supervisor_held": held, "supervisor_faults": len(new)}
-            recorder.tick(t, observation, command, extra)
-            if stream is not None:
-                stream.tick(_last_row(recorder))
+            row = _row(t, observation, command, members, extra)
+            recorder.write(row)
+            if stream is not None:  # the MCAP log takes numbers only (not 'rejected' yet)
+                stream.tick({k: v for k, v in row.items() if not isinstance(v, str)})
             if held and supervisor.policy in ("stop", "abort"):
                 break
             if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
@@ -246,7 +258,8 @@ def run_task(
         finally:
             robot.close()
             faults_json = [f.to_json() for f in supervisor.faults]
-            recording = recorder.finish({**metadata, "faults": faults_json})
+            recorder.metadata["faults"] = faults_json
+            recording = recorder.recording(members)
             path = None
             if stream is not None:
                 stream.close({"faults": faults_json})
@@ -295,12 +308,6 @@ def _open_log(log: str | Path | None, truss, task: Task, metadata: dict[str, Any
     if log is None or Path(log).suffix.lower() != ".mcap":
         return None
     return RunLog(log, LogLayout.of_truss(truss, task.controlled_nodes), metadata)
-
-
-def _last_row(recorder: _Recorder) -> dict[str, Any]:
-    """The columns of the tick just recorded (those present on every tick so far)."""
-    ticks = len(recorder.rows["time"])
-    return {k: v[-1] for k, v in recorder.rows.items() if len(v) == ticks}
 
 
 def _rmse(values: np.ndarray) -> float:
