@@ -132,8 +132,24 @@ def test_vtt_run_refuses_the_prism_before_it_runs():
 def test_a_scripted_fault_the_sim_cannot_apply_is_an_error_not_silence():
     data = task_to_dict(find_task("tetrahedron_push_z"))
     data["faults"] = [{"type": "load_cell_stuck", "at": 0.5, "member": "m03"}]
-    with pytest.raises(Exception, match="sim backend cannot script a 'load_cell_stuck'"):
+    with pytest.raises(
+        Exception,
+        match=r"sim backend cannot script a 'load_cell_stuck' fault; it can: \['link_loss'\]",
+    ):
         run_task(task_from_dict(data), "sim")
+
+
+@pytest.mark.parametrize(("burst", "faulted"), [(0.1, False), (1.0, True)])
+def test_a_burst_of_link_loss_on_the_twin_is_a_fault_only_past_the_link_timeout(burst, faulted):
+    data = task_to_dict(find_task("tetrahedron_push_z"))
+    data["faults"] = [{"type": "link_loss", "at": 2.0, "duration": burst}]
+    result = run_task(task_from_dict(data), "sim")
+    assert result.ok != faulted
+    if faulted:
+        assert {f.kind for f in result.faults} == {"link_loss"}
+        assert len(result.faults) == 6  # every module of the tetrahedron, reported once each
+        first = min(f.time for f in result.faults) - 2.0
+        assert LINK_TIMEOUT < first <= LINK_TIMEOUT + 0.06  # plus up to a report and a tick
 
 
 def test_the_fault_is_in_the_mcap_log_and_on_diagnostics(tmp_path):

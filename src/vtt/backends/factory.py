@@ -8,7 +8,9 @@ one place that reaches into a simulated backend.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
+from typing import Any
 
 from vtt.core.backend import Backend
 from vtt.errors import BackendError
@@ -19,9 +21,29 @@ BACKENDS = ("sim", "emulator")
 
 #: Scripted fault kinds each simulated backend can apply.
 SUPPORTED_FAULTS = {
-    "sim": (),
-    "emulator": ("load_cell_stuck", "load_cell_saturated", "power_off", "reboot"),
+    "sim": ("link_loss",),
+    "emulator": ("load_cell_stuck", "load_cell_saturated", "power_off", "reboot", "link_loss"),
 }
+
+
+class _LinkBurst:
+    """A radio link (or an ideal one, None) during a burst of loss: every frame sent is
+    lost; frames already in the air still arrive."""
+
+    def __init__(self, links: Any) -> None:
+        self.links = links
+
+    def send(self, *args: Any, **kwargs: Any) -> None:
+        pass
+
+    def deliver(self, now: float) -> list:
+        return [] if self.links is None else self.links.deliver(now)
+
+    def next_arrival(self) -> float:
+        return math.inf if self.links is None else self.links.next_arrival()
+
+    def __getattr__(self, name: str) -> Any:  # statistics and the rest: the link's own
+        return getattr(self.links, name)
 
 
 def make_backend(
@@ -73,15 +95,25 @@ class ScriptedTwin:
         geom = model.geom(name).id
         model.geom_contype[geom] = model.geom_conaffinity[geom] = 0
 
-    def apply_fault(self, kind: str, member: str | None, duration: float = 0.0) -> None:
-        """Apply scripted fault ``kind`` to ``member``'s module now."""
+    def _radio(self) -> Any:
+        """The object that owns the radio links (``_down``, ``_up``)."""
+        return getattr(self.backend, "emulator", self.backend)
+
+    def apply_fault(self, kind: str, member: str | None, t: float, duration: float = 0.0) -> None:
+        """Apply scripted fault ``kind`` to ``member``'s module at run time ``t`` [s]."""
         emulator = getattr(self.backend, "emulator", None)
-        if emulator is None or kind not in SUPPORTED_FAULTS["emulator"]:
-            backend = "emulator" if emulator is not None else "sim"
+        backend = "emulator" if emulator is not None else "sim"
+        if kind not in SUPPORTED_FAULTS[backend] or not hasattr(self._radio(), "_down"):
             raise BackendError(
                 f"the {backend} backend cannot script a '{kind}' fault; it can: "
-                f"{list(SUPPORTED_FAULTS[backend]) or 'none'}"
+                f"{list(SUPPORTED_FAULTS[backend])}"
             )
+        if kind == "link_loss":
+            radio = self._radio()
+            if not isinstance(radio._down, _LinkBurst):
+                radio._down, radio._up = _LinkBurst(radio._down), _LinkBurst(radio._up)
+            self._burst_end = max(getattr(self, "_burst_end", -math.inf), t + duration)
+            return
         assert member is not None
         if kind == "load_cell_stuck":
             emulator.set_load_cell(member, "stuck")
@@ -91,3 +123,9 @@ class ScriptedTwin:
             emulator.power(member, False)
         elif kind == "reboot":
             emulator.reboot(member)
+
+    def update(self, t: float) -> None:
+        """End a burst of link loss whose time is up (run time ``t`` [s])."""
+        radio = self._radio()
+        if isinstance(getattr(radio, "_down", None), _LinkBurst) and t >= self._burst_end - 1e-9:
+            radio._down, radio._up = radio._down.links, radio._up.links

@@ -215,7 +215,8 @@ def run_task(
                 twin.remove_object(events.pop(0).remove)
             while faults and faults[0].at <= t + 1e-9:
                 fault = faults.pop(0)
-                twin.apply_fault(fault.kind, fault.member, fault.duration)
+                twin.apply_fault(fault.kind, fault.member, t, fault.duration)
+            twin.update(t)
             try:
                 observation = robot.read()
             except ModuleTimeout as exc:
