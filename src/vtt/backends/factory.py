@@ -114,7 +114,7 @@ class ScriptedTwin:
                 radio._down, radio._up = _LinkBurst(radio._down), _LinkBurst(radio._up)
             self._burst_end = max(getattr(self, "_burst_end", -math.inf), t + duration)
             return
-        assert member is not None
+        assert member is not None and emulator is not None  # the kinds the emulator alone has
         if kind == "load_cell_stuck":
             emulator.set_load_cell(member, "stuck")
         elif kind == "load_cell_saturated":
