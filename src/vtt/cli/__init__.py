@@ -21,12 +21,14 @@ from vtt.cli import (
     fk,
     info,
     log,
+    plot,
     report,
     reproduce,
     run,
     sim,
     statics,
     tasks,
+    video,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
@@ -34,6 +36,7 @@ from vtt.errors import VttError
 #: Subcommand modules, in the order ``vtt --help`` lists them.
 COMMANDS = (
     info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, tasks, run,
+    plot, video,
 )  # fmt: skip
 
 
