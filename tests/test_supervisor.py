@@ -129,14 +129,28 @@ def test_vtt_run_refuses_the_prism_before_it_runs():
     assert "mechanism: nodes ['n5'] can move" in out.stderr and out.stderr.count("\n") == 1
 
 
-def test_a_scripted_fault_the_sim_cannot_apply_is_an_error_not_silence():
-    data = task_to_dict(find_task("tetrahedron_push_z"))
-    data["faults"] = [{"type": "load_cell_stuck", "at": 0.5, "member": "m03"}]
-    with pytest.raises(
-        Exception,
-        match=r"sim backend cannot script a 'load_cell_stuck' fault; it can: \['link_loss'\]",
-    ):
-        run_task(task_from_dict(data), "sim")
+@pytest.mark.parametrize(
+    ("kind", "seen", "latency"),
+    [
+        ("load_cell_stuck", {"sensor"}, 2.0),  # 200 module ticks with the motor driving
+        ("load_cell_saturated", {"sensor", "nan_reading"}, 0.0),
+        ("power_off", {"link_loss"}, LINK_TIMEOUT),
+        ("reboot", {"link_loss"}, LINK_TIMEOUT),
+    ],
+)
+def test_module_faults_scripted_on_the_twin_are_seen_from_what_the_modules_report(
+    kind, seen, latency
+):
+    data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
+    data["faults"] = [{"type": kind, "at": 3.0, "member": "m03"}]
+    result = run_task(task_from_dict(data), "sim")
+    assert not result.ok
+    assert {f.kind for f in result.faults} == seen and {f.member for f in result.faults} == {"m03"}
+    first = min(f.time for f in result.faults) - 3.0
+    assert latency < first <= latency + 0.06  # plus up to a report period, the radio, a tick
+    s = result.recording.signals
+    tick = int(np.argmax(s["time"] >= min(f.time for f in result.faults) - 1e-9))
+    assert np.all(s["cmd_mode"][tick:] == MODE_HOLD) and s["supervisor_held"][tick:].all()
 
 
 @pytest.mark.parametrize(("burst", "faulted"), [(0.1, False), (1.0, True)])

@@ -12,18 +12,74 @@ import math
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from vtt.core.backend import Backend
 from vtt.errors import BackendError
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import Scene
+from vttmod.module import MemberModule
+from vttmod.sensing import HX711_MAX
 
 BACKENDS = ("sim", "emulator")
 
 #: Scripted fault kinds each simulated backend can apply.
-SUPPORTED_FAULTS = {
-    "sim": ("link_loss",),
-    "emulator": ("load_cell_stuck", "load_cell_saturated", "power_off", "reboot", "link_loss"),
-}
+FAULT_KINDS = ("load_cell_stuck", "load_cell_saturated", "power_off", "reboot", "link_loss")
+SUPPORTED_FAULTS = {"sim": FAULT_KINDS, "emulator": FAULT_KINDS}
+
+
+class _FaultyPlant:
+    """The twin's plant with some members' load cells stuck (frozen raw reading) or
+    saturated (the HX711's top code), as the module electronics would read them."""
+
+    def __init__(self, plant: Any) -> None:
+        self.plant = plant
+        self.load_faults: dict[int, int] = {}  # member index -> raw reading it is stuck at
+
+    def sense(self) -> tuple[np.ndarray, np.ndarray]:
+        raw, counts = self.plant.sense()
+        if self.load_faults:
+            raw = raw.copy()
+            for i, value in self.load_faults.items():
+                raw[i] = value
+        return raw, counts
+
+    def __getattr__(self, name: str) -> Any:  # everything else: the plant's own
+        return getattr(self.plant, name)
+
+
+class _UnpoweredModule:
+    """A twin module without power: no motor, no radio, its last state frozen."""
+
+    def __init__(self, module: Any) -> None:
+        self.module = module
+        for name in ("length", "force", "mode", "status", "time"):
+            setattr(self, name, getattr(module, name))
+        self.pwm = 0.0
+
+    def tick(self, now: float, raw: int, counts: int) -> float:
+        return 0.0
+
+    def command(self, *args: Any) -> None:
+        pass
+
+
+class _RebootedModule:
+    """A twin module restarted at ``boot`` [s]: its clock and its length count restart at 0
+    (its stored config, the flash, is kept)."""
+
+    def __init__(self, config: Any, boot: float, counts: int) -> None:
+        self.module = MemberModule(config)
+        self.boot, self.counts = boot, counts
+
+    def tick(self, now: float, raw: int, counts: int) -> float:
+        return self.module.tick(now - self.boot, raw, counts - self.counts)
+
+    def command(self, mode: int, setpoint: float, now: float, rate: float = 0.0) -> None:
+        self.module.command(mode, setpoint, now - self.boot, rate)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.module, name)
 
 
 class _LinkBurst:
@@ -114,15 +170,32 @@ class ScriptedTwin:
                 radio._down, radio._up = _LinkBurst(radio._down), _LinkBurst(radio._up)
             self._burst_end = max(getattr(self, "_burst_end", -math.inf), t + duration)
             return
-        assert member is not None and emulator is not None  # the kinds the emulator alone has
-        if kind == "load_cell_stuck":
-            emulator.set_load_cell(member, "stuck")
-        elif kind == "load_cell_saturated":
-            emulator.set_load_cell(member, "saturated")
+        assert member is not None
+        if emulator is not None:
+            if kind in ("load_cell_stuck", "load_cell_saturated"):
+                emulator.set_load_cell(member, kind.removeprefix("load_cell_"))
+            elif kind == "power_off":
+                emulator.power(member, False)
+            elif kind == "reboot":
+                emulator.reboot(member)
+            return
+        self._twin_fault(kind, self.backend.member_names.index(member))
+
+    def _twin_fault(self, kind: str, i: int) -> None:
+        """A module fault on the twin (:class:`vtt.sim.backend.SimBackend`)."""
+        sim: Any = self.backend
+        if kind in ("load_cell_stuck", "load_cell_saturated"):
+            if not isinstance(sim.plant, _FaultyPlant):
+                sim.plant = _FaultyPlant(sim.plant)
+            raw = int(sim.plant.plant.sense()[0][i])
+            sim.plant.load_faults[i] = raw if kind == "load_cell_stuck" else HX711_MAX
         elif kind == "power_off":
-            emulator.power(member, False)
+            sim.modules[i] = _UnpoweredModule(sim.modules[i])
         elif kind == "reboot":
-            emulator.reboot(member)
+            module = sim.modules[i]
+            config = module.module.config if isinstance(module, _RebootedModule) else module.config
+            counts = int(sim.plant.sense()[1][i])
+            sim.modules[i] = _RebootedModule(config, sim.plant.time, counts)
 
     def update(self, t: float) -> None:
         """End a burst of link loss whose time is up (run time ``t`` [s])."""
