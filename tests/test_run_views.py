@@ -88,3 +88,20 @@ def test_sigterm_stops_the_run_holds_and_still_closes_the_log(tmp_path):
     assert contents.complete  # finished: summary, index and footer written
     run = load_run(log)
     assert len(run.time) == pytest.approx(summary["duration_s"] / 0.02, abs=1)
+
+
+def test_a_run_killed_with_sigkill_leaves_a_log_readable_up_to_the_kill(tmp_path):
+    log = tmp_path / "k.mcap"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "vtt.cli", "run", "grasp_x_line", "--log", str(log)],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while not (log.exists() and log.stat().st_size > 400_000) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    process.kill()
+    process.wait(timeout=30)
+    run = load_run(log)
+    assert not read_records(log).complete
+    assert len(run.time) > 50 and np.all(np.diff(run.time) > 0)
+    assert run.signals["length"].shape == (len(run.time), 12)
