@@ -312,7 +312,9 @@ def _open_log(log: str | Path | None, truss, task: Task, metadata: dict[str, Any
 
 
 def _rmse(values: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(values)))) if values.size else math.nan
+    """RMS of the finite values (ticks under pure length control have no force: NaN)."""
+    finite = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(np.square(finite)))) if finite.size else math.nan
 
 
 def task_metrics(task: Task, the_plan: Plan, truss, recording: Recording) -> dict[str, Any]:
@@ -345,7 +347,8 @@ def task_metrics(task: Task, the_plan: Plan, truss, recording: Recording) -> dic
             wanted = np.array([the_plan.grasp_force(float(x)) for x in t])
             out["rmse_force"] = _rmse((force - wanted)[mask])
         boxes = [o.name for o in task.scene.objects if not o.static]
-        if boxes and f"box_{boxes[0]}_position" in s and "true_node_positions" in s:
+        carried = isinstance(ref, GraspMotion)  # one object, held from the start of the motion
+        if carried and boxes and f"box_{boxes[0]}_position" in s and "true_node_positions" in s:
             true_mid = 0.5 * (s["true_node_positions"][:, a] + s["true_node_positions"][:, b])
             slip = np.linalg.norm(s[f"box_{boxes[0]}_position"] - true_mid, axis=1)
             out["max_slip"] = float(slip[mask].max())
