@@ -11,14 +11,14 @@ from typing import Any
 
 import numpy as np
 import pytest
+from rosbags.typesys import Stores, get_typestore
 
 from vtt.core import cdr
 from vtt.core.ros2msg import MESSAGES, dds_type_name, default_value, message_type, parse_msg
 from vtt.core.typehash import type_hash
 from vtt.errors import MessageError
 
-rosbags_typesys = pytest.importorskip("rosbags.typesys")
-TYPESTORE = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_JAZZY)
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 #: RIHS01 hashes (the hex after ``RIHS01_``) that rosidl generated for the Jazzy packages.
 JAZZY_HASHES = dict(

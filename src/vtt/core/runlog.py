@@ -51,6 +51,8 @@ SIGNAL_PREFIX = "/vtt/signals/"
 #: Period of the marker and (at the least) diagnostics messages [s]: what a viewer needs.
 MARKER_PERIOD = 0.1
 DIAGNOSTICS_PERIOD = 1.0
+#: ``visualization_msgs/msg/Marker`` types the log uses.
+LINE_LIST, SPHERE_LIST, TEXT_VIEW_FACING = 5, 7, 9
 #: Integers up to this size are exact in the float64 of a Float64MultiArray.
 _EXACT_INT = 2**53
 
@@ -375,46 +377,41 @@ class RunLog:
             for end in (a, b):
                 points.append(_xyz(positions[end]))
                 colours.append({"r": r, "g": g, "b": bl, "a": alpha})
-        members = {
-            "header": header,
-            "ns": "members",
-            "id": 0,
-            "type": 5,  # LINE_LIST
-            "pose": {},
-            "scale": {"x": 0.02, "y": 0.0, "z": 0.0},
-            "color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0},
-            "points": points,
-            "colors": colours,
-        }
-        nodes = {
-            "header": header,
-            "ns": "nodes",
-            "id": 0,
-            "type": 7,  # SPHERE_LIST
-            "pose": {},
-            "scale": {"x": 0.05, "y": 0.05, "z": 0.05},
-            "color": {"r": 0.2, "g": 0.2, "b": 0.2, "a": 1.0},
-            "points": [_xyz(p) for p in positions],
-        }
-        labels = [
-            {
-                "header": header,
-                "ns": "labels",
-                "id": k,
-                "type": 9,  # TEXT_VIEW_FACING
-                "pose": {"position": _xyz(positions[k] + (0.0, 0.0, 0.06))},
-                "scale": {"z": 0.05},
-                "color": {"r": 0.1, "g": 0.1, "b": 0.1, "a": 1.0},
-                "text": node,
-            }
-            for k, node in enumerate(self.layout.nodes)
-        ]
+        members = _marker(header, "members", 0, LINE_LIST, (0.02, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+        members.update(points=points, colors=colours)
+        nodes = _marker(header, "nodes", 0, SPHERE_LIST, (0.05, 0.05, 0.05), (0.2, 0.2, 0.2, 1.0))
+        nodes["points"] = [_xyz(p) for p in positions]
+        labels = []
+        for k, node in enumerate(self.layout.nodes):
+            label = _marker(header, "labels", k, TEXT_VIEW_FACING, (0, 0, 0.05), (0.1, 0.1, 0.1, 1))
+            label.update(pose={"position": _xyz(positions[k] + (0.0, 0.0, 0.06))}, text=node)
+            labels.append(label)
         self.publish(
             "/vtt/markers",
             "visualization_msgs/msg/MarkerArray",
             t,
             {"markers": [members, nodes, *labels]},
         )
+
+
+def _marker(
+    header: dict[str, Any],
+    ns: str,
+    marker_id: int,
+    kind: int,
+    scale: tuple[float, float, float],
+    rgba: tuple[float, float, float, float],
+) -> dict[str, Any]:
+    """A ``visualization_msgs/msg/Marker`` of type ``kind`` in the log's frame."""
+    r, g, b, a = rgba
+    return {
+        "header": header,
+        "ns": ns,
+        "id": marker_id,
+        "type": kind,
+        "scale": {"x": scale[0], "y": scale[1], "z": scale[2]},
+        "color": {"r": r, "g": g, "b": b, "a": a},
+    }
 
 
 # --- reading ------------------------------------------------------------------------------
