@@ -167,3 +167,23 @@ def test_unsupported_msg_syntax_is_refused() -> None:
 
 def test_dds_type_name_follows_ros2() -> None:
     assert dds_type_name("sensor_msgs/msg/JointState") == "sensor_msgs::msg::dds_::JointState_"
+
+
+def test_tail_sequence_encoder_equals_encode() -> None:
+    rng = np.random.default_rng(3)
+    name = "std_msgs/msg/Float64MultiArray"
+    for label in ("", "a", "axis0", "member"):  # every padding before the data
+        fixed = {"layout": {"dim": [{"label": label, "size": 3, "stride": 3}], "data_offset": 0}}
+        fast = cdr.tail_sequence_encoder(name, fixed)
+        for size in (0, 1, 3, 12):
+            values = rng.normal(size=size)
+            assert fast(values) == cdr.encode(name, {**fixed, "data": values})
+    joints = cdr.tail_sequence_encoder("sensor_msgs/msg/JointState", {"name": ["m0"]})
+    assert joints(np.array([2.5])) == cdr.encode(
+        "sensor_msgs/msg/JointState", {"name": ["m0"], "effort": [2.5]}
+    )
+
+
+def test_tail_sequence_encoder_needs_a_numeric_last_field() -> None:
+    with pytest.raises(MessageError, match="not a numeric sequence"):
+        cdr.tail_sequence_encoder("std_msgs/msg/Header", {})

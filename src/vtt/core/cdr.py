@@ -183,14 +183,15 @@ def _struct_encoder(type_name: str) -> Encode:
     def encode_struct(buf: bytearray, value: Any) -> None:
         if not isinstance(value, Mapping):
             raise MessageError(f"{type_name}: expected a mapping of fields, got {value!r}")
-        unknown = value.keys() - names
-        if unknown:
+        if not names.issuperset(value):
+            unknown = value.keys() - names
             raise MessageError(
                 f"{type_name} has no field {sorted(unknown)[0]!r}; "
                 f"fields: {', '.join(sorted(names))}"
             )
+        get = value.get
         for name, encode in fields:
-            encode(buf, value[name] if name in value else defaults[name])
+            encode(buf, get(name, defaults[name]))
 
     return encode_struct
 
@@ -233,3 +234,32 @@ def encoder(type_name: str) -> Callable[[Mapping[str, Any]], bytes]:
     """``encode`` bound to ``type_name`` (checked at once, so a typo fails here)."""
     message_type(type_name)
     return functools.partial(encode, type_name)
+
+
+def tail_sequence_encoder(
+    type_name: str, fixed: Mapping[str, Any]
+) -> Callable[[np.ndarray], bytes]:
+    """A fast :func:`encode` of ``type_name`` messages that differ only in their last field.
+
+    The last field must be a numeric sequence; every other field takes its value
+    from ``fixed``. The bytes before the sequence are encoded once, so a message
+    costs one copy of its numbers: what a log of a column per tick needs.
+    """
+    last = message_type(type_name).fields[-1]
+    dtype = _DTYPE.get(last.type.base)
+    if not last.type.is_sequence or dtype is None:
+        raise MessageError(f"{type_name}.{last.name} is not a numeric sequence")
+    if last.name in fixed:
+        raise MessageError(f"{type_name}.{last.name} is the varying field, not a fixed one")
+    prefix = encode(type_name, {**fixed, last.name: []})[:-4]  # less its count of 0
+    pad = bytes(-len(prefix) % 4)
+    head = prefix + pad
+    data_pad = bytes(-len(head) % dtype.itemsize)  # the sequence's values (after the count)
+
+    def encode_tail(values: np.ndarray) -> bytes:
+        array = np.asarray(values, dtype=dtype).ravel()
+        if not array.size:
+            return head + _U32.pack(0)
+        return head + _U32.pack(array.size) + data_pad + array.tobytes()
+
+    return encode_tail

@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
@@ -144,9 +144,8 @@ def _xyz(v: Iterable[float]) -> dict[str, float]:
 @dataclass
 class _SignalChannel:
     channel: int
-    dtype: np.dtype
     shape: tuple[int, ...]
-    layout: dict[str, Any] = field(default_factory=dict)
+    encode: Callable[[np.ndarray], bytes]
 
 
 class RunLog:
@@ -269,20 +268,15 @@ class RunLog:
             )
             metadata = {"column": name, "dtype": array.dtype.str, "shape": json.dumps(array.shape)}
             channel = self._writer.add_channel(topic, schema, "cdr", metadata)
-            signal = _SignalChannel(
-                channel, array.dtype, array.shape, {"dim": dims, "data_offset": 0}
-            )
+            layout = {"layout": {"dim": dims, "data_offset": 0}}
+            encode = cdr.tail_sequence_encoder("std_msgs/msg/Float64MultiArray", layout)
+            signal = _SignalChannel(channel, array.shape, encode)
             self._signals[name] = signal
         elif array.shape != signal.shape:
             raise LogFileError(
                 f"{self.path}: column {name!r} changed shape from {signal.shape} to {array.shape}"
             )
-        message = {"layout": signal.layout, "data": array.astype(np.float64).ravel()}
-        self._writer.write(
-            signal.channel,
-            round(t * 1e9),
-            cdr.encode("std_msgs/msg/Float64MultiArray", message),
-        )
+        self._writer.write(signal.channel, round(t * 1e9), signal.encode(array))
 
     def _member_states(self, t: float, header: dict[str, Any], row: Mapping[str, Any]) -> None:
         length = np.asarray(row["length"], dtype=float)
