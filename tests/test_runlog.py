@@ -25,10 +25,11 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from vtt.backends.runner import Recording
 from vtt.cli import main
 from vtt.core.mcapio import McapWriter, read_records, recover
-from vtt.core.runlog import LogLayout, RunLog, force_colour, read_log, write_columns
+from vtt.core.recorder import Column, Recording
+from vtt.core.runlog import LogLayout, RunLog, force_colour, read_log, write_recording
+from vtt.core.runner import module_columns
 from vtt.errors import LogFileError
 from vtt.experiments import manipulation
 from vtt.experiments.common import SimParams, TrialSpec
@@ -60,7 +61,7 @@ def log_path(
     recording: Recording, layout: LogLayout, tmp_path_factory: pytest.TempPathFactory
 ) -> Path:
     path = tmp_path_factory.mktemp("log") / "run.mcap"
-    return write_columns(path, layout, recording.signals, recording.metadata)
+    return write_recording(path, layout, recording)
 
 
 def _decoded(path: Path) -> dict[str, list[tuple[int, object]]]:
@@ -80,6 +81,7 @@ def test_every_column_round_trips_equal_to_the_recording(
     assert log.complete
     assert log.layout == layout
     assert list(log.signals) == list(recording.signals)
+    assert log.columns == recording.columns and len(log.columns) == len(recording.signals)
     for name, value in recording.signals.items():
         back = log.signals[name]
         assert back.dtype == value.dtype and back.shape == value.shape, name
@@ -174,9 +176,10 @@ def test_a_module_fault_reaches_diagnostics_at_once(tmp_path: Path) -> None:
     layout = LogLayout(members=("m0", "m1"))
     path = tmp_path / "fault.mcap"
     with RunLog(path, layout) as log:
+        log.open(module_columns(2)[:1] + module_columns(2)[4:6], {})
         for k in range(10):
             status = [0, STATUS_SENSOR if k >= 7 else 0]
-            log.tick({"time": 0.01 * k, "mode": [1, 1], "status": status})
+            log.write({"time": 0.01 * k, "mode": [1, 1], "status": status})
     diagnostics = _decoded(path)["/diagnostics"]
     assert [t for t, _ in diagnostics] == [0, 70_000_000]  # the first tick, then the change
     faulty = diagnostics[-1][1].status[1]
@@ -191,11 +194,17 @@ def test_chunks_hold_at_most_a_second_of_data(log_path: Path) -> None:
     assert all(c.message_end_time - c.message_start_time < 10**9 for c in chunks)
 
 
-def test_a_column_that_changes_shape_is_refused(tmp_path: Path) -> None:
+def test_a_row_that_does_not_match_the_declared_columns_is_refused(tmp_path: Path) -> None:
+    columns = (Column("time", (), "float64", "s", ""), Column("x", (2,), "float64", "m", ""))
     with RunLog(tmp_path / "bad.mcap", LogLayout(members=("m0",))) as log:
-        log.tick({"time": 0.0, "x": [1.0, 2.0]})
-        with pytest.raises(LogFileError, match="'x' changed shape"):
-            log.tick({"time": 0.1, "x": [1.0]})
+        log.open(columns, {})
+        log.write({"time": 0.0, "x": [1.0, 2.0]})
+        with pytest.raises(LogFileError, match="'x' expects shape"):
+            log.write({"time": 0.1, "x": [1.0]})
+        with pytest.raises(
+            LogFileError, match=r"missing columns \['x'\], undeclared columns \['y'\]"
+        ):
+            log.write({"time": 0.1, "y": [1.0]})
 
 
 def test_a_file_cut_anywhere_reads_its_complete_chunks(tmp_path: Path) -> None:
@@ -230,12 +239,14 @@ _KILLED_WRITER = textwrap.dedent(
     """
     import sys, time
     from vtt.core.runlog import LogLayout, RunLog
+    from vtt.core.runner import module_columns
 
     layout = LogLayout(members=("m0", "m1", "m2"))
     log = RunLog(sys.argv[1], layout)
+    log.open(module_columns(3)[:3], {"task": "killed"})
     for k in range(100_000):  # 100 ticks a second, in real time, until killed
         t = 0.01 * k
-        log.tick({"time": t, "length": [1.0 + t, 1.1, 1.2], "force": [t, 0.0, -t]})
+        log.write({"time": t, "length": [1.0 + t, 1.1, 1.2], "force": [t, 0.0, -t]})
         if k % 50 == 0:
             print(f"{t:.2f}", flush=True)
         time.sleep(0.01)
@@ -288,6 +299,7 @@ def test_export_npz_equals_the_recording(
     assert main(["export", str(log_path), "--npz", "-o", str(out)]) == 0
     exported = Recording.load(out)
     assert exported.members == recording.members
+    assert exported.columns == recording.columns
     assert exported.metadata == recording.metadata
     for name, value in recording.signals.items():
         assert np.array_equal(exported[name], value, equal_nan=value.dtype.kind == "f"), name
