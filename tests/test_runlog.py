@@ -26,14 +26,19 @@ from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
 from vtt.cli import main
+from vtt.control.config import CONTROL_PERIOD, ControllerConfig
+from vtt.control.reference import Reference
+from vtt.control.registry import make_controller
 from vtt.core.mcapio import McapWriter, read_records, recover
+from vtt.core.mock import MockBackend
 from vtt.core.recorder import Column, Recording
 from vtt.core.runlog import LogLayout, RunLog, force_colour, read_log, write_recording
-from vtt.core.runner import module_columns
+from vtt.core.runner import module_columns, run
 from vtt.errors import LogFileError
 from vtt.experiments import manipulation
 from vtt.experiments.common import SimParams, TrialSpec
-from vtt.truss.library import double_tetrahedron
+from vtt.truss.kinematics import lengths_from_positions
+from vtt.truss.library import TARGET_NODES, configuration, double_tetrahedron
 from vttmod.modes import STATUS_SENSOR
 
 GRASP_NODES = tuple(manipulation.GRASP_NODES[manipulation.CONFIGURATION])
@@ -312,3 +317,41 @@ def test_recover_of_a_finished_log_keeps_every_message(log_path: Path, tmp_path:
     assert {k: len(v) for k, v in _decoded(out).items()} == {
         k: len(v) for k, v in _decoded(log_path).items()
     }
+
+
+def test_the_runner_streams_every_declared_column_into_the_log(tmp_path: Path) -> None:
+    truss = configuration("tetrahedron")
+    node = TARGET_NODES["tetrahedron"]
+    start = truss.positions[truss.node_index(node)].copy()
+    lengths = lengths_from_positions(truss, truss.positions)
+    backend = MockBackend(dict(zip(truss.member_names, lengths.tolist(), strict=True)))
+
+    def reference(t: float) -> Reference:  # one rejected tick: its reason is a text column
+        if round(t / CONTROL_PERIOD) == 4:
+            return Reference({node: np.full(3, np.nan)})
+        return Reference({node: start}, {node: np.array([0.0, 0.0, 2.0])})
+
+    controller = make_controller("paper", truss, ControllerConfig((node,)))
+    path = tmp_path / "run.mcap"
+    sink = RunLog(path, LogLayout.of_truss(truss, (node,)))
+    recording = run(
+        controller, backend, reference, 0.3, CONTROL_PERIOD, {"task": "t"}, sinks=[sink]
+    )
+    assert sink.closed
+
+    log = read_log(path)
+    assert log.columns == recording.columns
+    assert [c.name for c in log.columns] == list(recording.signals)
+    assert log.metadata == recording.metadata
+    for name, value in recording.signals.items():
+        back = log.signals[name]
+        assert back.dtype == value.dtype and back.shape == value.shape, name
+        assert np.array_equal(back, value, equal_nan=value.dtype.kind == "f"), name
+    assert any(recording["rejected"])  # the text column carried something
+
+    with AnyReader([path]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/vtt/signals/rejected"]
+        texts = [
+            reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages(connections)
+        ]
+    assert texts == list(recording["rejected"])
