@@ -15,7 +15,8 @@ from the recorder's columns of the same tick:
   ``status``, when they change and at least once a second;
 - ``/vtt/markers`` (``visualization_msgs/msg/MarkerArray``): members coloured by force,
   nodes and their labels, ten times a second;
-- ``/vtt/signals/<column>`` (``std_msgs/msg/Float64MultiArray``): every column, exactly.
+- ``/vtt/signals/<column>`` (``std_msgs/msg/Float64MultiArray``, ``std_msgs/msg/String``
+  for a text column): every declared column, exactly.
 
 The ``/vtt/signals`` topics hold every column of the recorder, losslessly (its
 dtype and shape in the channel's metadata), so that :func:`read_log` gives back
@@ -231,8 +232,10 @@ class RunLog:
         header = {"stamp": _stamp(t), "frame_id": self.layout.frame}
         if "length" in row and "force" in row:
             self._member_states(t, header, row)
-        if "node_positions" in row:
-            self._tf(t, np.asarray(row["node_positions"], dtype=float))
+        positions = np.asarray(row.get("node_positions", ()), dtype=float)
+        placed = positions.size > 0 and bool(np.isfinite(positions).all())
+        if placed:  # tf2 refuses a NaN transform: a tick without a pose has none
+            self._tf(t, positions)
         for column, suffix, type_name in (
             ("F_meas", "wrench", "geometry_msgs/msg/WrenchStamped"),
             ("F_cmd", "force_command", "geometry_msgs/msg/Vector3Stamped"),
@@ -243,12 +246,8 @@ class RunLog:
                 self._node_vectors(t, header, column, suffix, type_name, row[column])
         if "mode" in row and "status" in row:
             self._diagnostics(t, header, row)
-        if (
-            "node_positions" in row
-            and "force" in row
-            and t - self._last_markers >= MARKER_PERIOD - 1e-9
-        ):
-            self._markers(t, header, np.asarray(row["node_positions"], float), row["force"])
+        if placed and "force" in row and t - self._last_markers >= MARKER_PERIOD - 1e-9:
+            self._markers(t, header, positions, row["force"])
             self._last_markers = t
         self.ticks += 1
 
