@@ -8,12 +8,14 @@ streaming reader reads up to the kill, and that recovery turns into a finished o
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import struct
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -193,10 +195,9 @@ def test_a_module_fault_reaches_diagnostics_at_once(tmp_path: Path) -> None:
 
 
 def test_chunks_hold_at_most_a_second_of_data(log_path: Path) -> None:
-    with log_path.open("rb") as stream:
-        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    chunks = _chunk_times(log_path)
     assert len(chunks) >= 7  # 7.5 s of data
-    assert all(c.message_end_time - c.message_start_time < 10**9 for c in chunks)
+    assert all(end - start < 10**9 for start, end in chunks)
 
 
 def test_a_row_that_does_not_match_the_declared_columns_is_refused(tmp_path: Path) -> None:
@@ -355,3 +356,30 @@ def test_the_runner_streams_every_declared_column_into_the_log(tmp_path: Path) -
             reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages(connections)
         ]
     assert texts == list(recording["rejected"])
+
+
+def _chunk_times(path: Path) -> list[tuple[int, int]]:
+    with path.open("rb") as stream:
+        records = StreamReader(stream, emit_chunks=True).records
+        return [(r.message_start_time, r.message_end_time) for r in records if isinstance(r, Chunk)]
+
+
+def test_a_chunk_closes_after_its_wall_time_but_never_inside_one_instant(tmp_path: Path) -> None:
+    path = tmp_path / "wall.mcap"
+    with path.open("wb") as stream:
+        writer = McapWriter(stream, chunk_seconds=0.05)
+        channel = writer.add_channel("/x", writer.add_schema("t", "ros2msg", b"float64 data\n"))
+        for instant in range(3):  # 1 ns of message time apart, slower than 0.05 s of wall time
+            for _ in range(3):
+                writer.write(channel, instant, b"\x00\x01\x00\x00" + bytes(8))
+                time.sleep(0.03)
+        writer.finish()
+    assert _chunk_times(path) == [(0, 0), (1, 1), (2, 2)]
+
+
+def test_log_info_lists_the_topics(log_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["log", "info", str(log_path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["complete"] is True
+    assert info["topics"]["/vtt/member_states"]["type"] == "sensor_msgs/msg/JointState"
+    assert info["messages"] == sum(t["messages"] for t in info["topics"].values())
