@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from rosbags.typesys import Stores, get_typestore
 
 from vtt.core import cdr
@@ -188,3 +190,29 @@ def test_tail_sequence_encoder_equals_encode() -> None:
 def test_tail_sequence_encoder_needs_a_numeric_last_field() -> None:
     with pytest.raises(MessageError, match="not a numeric sequence"):
         cdr.tail_sequence_encoder("std_msgs/msg/Header", {})
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    name=st.sampled_from(sorted(MESSAGES)),
+    data=st.binary(min_size=0, max_size=96),
+    damage=st.integers(min_value=0, max_value=95),
+)
+def test_any_bytes_decode_or_raise_a_message_error(name: str, data: bytes, damage: int) -> None:
+    """What arrives from the network is untrusted: never another exception, never a hang."""
+    rng = np.random.default_rng(damage)
+    valid = bytearray(cdr.encode(name, _random_value(name, rng)))
+    if damage < len(valid):
+        valid[damage] ^= 0xFF  # one corrupt byte in a real message
+    for payload in (bytes(valid), cdr.CDR_LE_HEADER + data):
+        try:
+            cdr.decode(name, payload)
+        except MessageError:
+            pass
+
+
+def test_a_string_longer_than_the_buffer_is_refused_not_cut() -> None:
+    data = cdr.encode("std_msgs/msg/String", {"data": "hello"})
+    longer = data[:4] + (200).to_bytes(4, "little") + data[8:]
+    with pytest.raises(MessageError, match="runs past"):
+        cdr.decode("std_msgs/msg/String", longer)

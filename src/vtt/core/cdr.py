@@ -95,7 +95,11 @@ def _primitive_decoder(base: str) -> Decode:
             pos = _aligned(pos, 4)
             (length,) = _U32.unpack_from(view, pos)
             pos += 4
-            return bytes(view[pos : pos + length - 1]).decode("utf-8"), pos + length
+            end = pos + length
+            if end > len(view):
+                raise MessageError(f"a string of {length} bytes runs past the buffer's end")
+            # the length counts the terminating NUL; tolerate 0 for an empty string
+            return bytes(view[pos : max(pos, end - 1)]).decode("utf-8"), end
 
         return decode_string
     unpacker = struct.Struct("<" + _STRUCT[base])
@@ -164,6 +168,8 @@ def _field_decoder(field: Field) -> Decode:
             if end > len(view):
                 raise MessageError(f"{field.name}: buffer ends inside an array of {count}")
             return np.frombuffer(view[pos:end], dtype=dtype).copy(), end
+        if count > len(view) - pos:  # every element takes at least one byte
+            raise MessageError(f"{field.name}: {count} elements cannot fit in the buffer")
         items = []
         for _ in range(count):
             item, pos = one(view, pos)
