@@ -8,6 +8,7 @@ streaming reader reads up to the kill, and that recovery turns into a finished o
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import signal
@@ -17,9 +18,11 @@ import sys
 import textwrap
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+import zstandard
 from mcap.exceptions import McapError
 from mcap.reader import make_reader
 from mcap.records import Chunk
@@ -43,6 +46,7 @@ from vtt.truss.kinematics import lengths_from_positions
 from vtt.truss.library import TARGET_NODES, configuration, double_tetrahedron
 from vttmod.modes import STATUS_SENSOR
 
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 GRASP_NODES = tuple(manipulation.GRASP_NODES[manipulation.CONFIGURATION])
 
 
@@ -383,3 +387,40 @@ def test_log_info_lists_the_topics(log_path: Path, capsys: pytest.CaptureFixture
     assert info["complete"] is True
     assert info["topics"]["/vtt/member_states"]["type"] == "sensor_msgs/msg/JointState"
     assert info["messages"] == sum(t["messages"] for t in info["topics"].values())
+
+
+def _first_record(data: bytes) -> Any:
+    """The first record after the magic, read by mcap's stream reader."""
+    return next(iter(StreamReader(io.BytesIO(data), emit_chunks=True).records))
+
+
+def test_chunk_and_message_indexes_point_at_the_records(log_path: Path) -> None:
+    """The summary's chunk indexes and each chunk's message indexes, as an indexed reader
+    (Foxglove, rosbags) follows them, checked with mcap's records and zstandard."""
+    data = log_path.read_bytes()
+    with log_path.open("rb") as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary is not None and summary.chunk_indexes
+    indexed = 0
+    for index in summary.chunk_indexes:
+        chunk_bytes = data[index.chunk_start_offset : index.chunk_start_offset + index.chunk_length]
+        assert chunk_bytes[0] == 0x06  # a chunk record
+        chunk = _first_record(MCAP_MAGIC + chunk_bytes)
+        assert (chunk.message_start_time, chunk.message_end_time) == (
+            index.message_start_time,
+            index.message_end_time,
+        )
+        records = zstandard.ZstdDecompressor().decompress(
+            chunk.data, max_output_size=chunk.uncompressed_size
+        )
+        for channel_id, offset in index.message_index_offsets.items():
+            length = int.from_bytes(data[offset + 1 : offset + 9], "little")
+            raw = MCAP_MAGIC + data[offset : offset + 9 + length]
+            message_index = _first_record(raw)
+            assert message_index.channel_id == channel_id
+            for log_time, position in message_index.records:
+                assert records[position] == 0x05  # a message record
+                channel, _sequence, stamp = struct.unpack_from("<HIQ", records, position + 9)
+                assert (channel, stamp) == (channel_id, log_time)
+                indexed += 1
+    assert indexed == summary.statistics.message_count
