@@ -236,12 +236,6 @@ def decode(type_name: str, data: bytes | memoryview) -> dict[str, Any]:
     return value
 
 
-def encoder(type_name: str) -> Callable[[Mapping[str, Any]], bytes]:
-    """``encode`` bound to ``type_name`` (checked at once, so a typo fails here)."""
-    message_type(type_name)
-    return functools.partial(encode, type_name)
-
-
 def tail_sequence_encoder(
     type_name: str, fixed: Mapping[str, Any]
 ) -> Callable[[np.ndarray], bytes]:

@@ -23,24 +23,24 @@ from typing import Any
 
 from vtt.errors import MessageError
 
-#: Primitive ``.msg`` types and their byte sizes on the wire (``string``: 0, variable).
-PRIMITIVE_SIZES: Mapping[str, int] = MappingProxyType(
-    {
-        "bool": 1,
-        "byte": 1,
-        "char": 1,
-        "int8": 1,
-        "uint8": 1,
-        "int16": 2,
-        "uint16": 2,
-        "int32": 4,
-        "uint32": 4,
-        "int64": 8,
-        "uint64": 8,
-        "float32": 4,
-        "float64": 8,
-        "string": 0,
-    }
+#: Primitive ``.msg`` types (``string`` unbounded; no ``wstring``, no bounded types).
+PRIMITIVES = frozenset(
+    (
+        "bool",
+        "byte",
+        "char",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "float32",
+        "float64",
+        "string",
+    )
 )
 
 #: The member rosidl gives a message without fields (C and DDS need at least one).
@@ -52,7 +52,7 @@ class FieldType:
     """The type of one field.
 
     Attributes:
-        base: A primitive name (:data:`PRIMITIVE_SIZES`) or a message type name
+        base: A primitive name (:data:`PRIMITIVES`) or a message type name
             ``pkg/msg/Type``.
         array: None for a single value, -1 for an unbounded sequence ``T[]``,
             N >= 1 for a fixed-size array ``T[N]``.
@@ -63,7 +63,7 @@ class FieldType:
 
     @property
     def is_primitive(self) -> bool:
-        return self.base in PRIMITIVE_SIZES
+        return self.base in PRIMITIVES
 
     @property
     def is_sequence(self) -> bool:
@@ -195,14 +195,14 @@ def parse_msg(name: str, text: str) -> MessageType:
         if not line:
             continue
         constant = _CONSTANT_LINE.match(line)
-        if constant and constant["type"] in PRIMITIVE_SIZES:
+        if constant and constant["type"] in PRIMITIVES:
             constants.append(Constant(constant["name"], constant["type"], constant["value"]))
             continue
         match = _FIELD_LINE.match(line)
         if match is None:
             raise MessageError(f"{name} line {number}: cannot read {raw!r}")
         base = match["type"]
-        if base not in PRIMITIVE_SIZES:
+        if base not in PRIMITIVES:
             if "<" in base or base == "wstring":
                 raise MessageError(f"{name} line {number}: type {base!r} is not supported")
             pkg, _, type_name = base.rpartition("/")
