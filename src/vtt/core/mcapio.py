@@ -217,6 +217,8 @@ class McapWriter:
     # --- messages -------------------------------------------------------------------------
     def write(self, channel_id: int, log_time: int, data: bytes, publish_time: int = -1) -> None:
         """Add one message at ``log_time`` [ns] (``publish_time`` defaults to it)."""
+        if self._finished:
+            raise LogFileError("the MCAP file is finished: no message can follow its summary")
         if channel_id not in self.channels:
             raise LogFileError(f"unknown channel id {channel_id}")
         # Only between messages of different times, so that the messages of one instant
