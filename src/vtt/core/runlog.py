@@ -42,6 +42,7 @@ from vtt.core.mcapio import CHUNK_SECONDS, McapWriter, read_records
 from vtt.core.recorder import Column, Recording
 from vtt.core.ros2msg import schema_text
 from vtt.errors import LogFileError
+from vtt.truss.model import Truss
 from vttmod.modes import MODE_NAMES, STATUS_FAULTS, status_names
 
 #: Name of the MCAP metadata records the log carries.
@@ -82,8 +83,8 @@ class LogLayout:
     frame: str = "world"
 
     @classmethod
-    def of_truss(cls, truss: Any, controlled_nodes: Iterable[str] = ()) -> LogLayout:
-        """The layout of a :class:`vtt.truss.Truss`; colours saturate at its largest force limit."""
+    def of_truss(cls, truss: Truss, controlled_nodes: Iterable[str] = ()) -> LogLayout:
+        """The layout of ``truss``; colours saturate at its largest force limit."""
         limits = np.abs(np.asarray(truss.force_limits, dtype=float))
         finite = limits[np.isfinite(limits)]
         return cls(
@@ -131,7 +132,10 @@ def _jsonable(value: Any) -> Any:
 
 
 def _json(mapping: Mapping[str, Any] | None) -> dict[str, str]:
-    return {"json": json.dumps(dict(mapping or {}), default=_jsonable)}
+    try:
+        return {"json": json.dumps(dict(mapping or {}), default=_jsonable, allow_nan=True)}
+    except (TypeError, ValueError) as exc:
+        raise LogFileError(f"the run's metadata cannot go into the log: {exc}") from exc
 
 
 def _stamp(t: float) -> dict[str, int]:
