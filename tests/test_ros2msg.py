@@ -11,14 +11,16 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from rosbags.typesys import Stores, get_typestore
 
 from vtt.core import cdr
 from vtt.core.ros2msg import MESSAGES, dds_type_name, default_value, message_type, parse_msg
 from vtt.core.typehash import type_hash
 from vtt.errors import MessageError
 
-rosbags_typesys = pytest.importorskip("rosbags.typesys")
-TYPESTORE = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_JAZZY)
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 
 #: RIHS01 hashes (the hex after ``RIHS01_``) that rosidl generated for the Jazzy packages.
 JAZZY_HASHES = dict(
@@ -27,6 +29,7 @@ JAZZY_HASHES = dict(
 builtin_interfaces/msg/Time b106235e25a4c5ed35098aa0a61a3ee9c9b18d197f398b0e4206cea9acf9c197
 builtin_interfaces/msg/Duration e8d009f659816f758b75334ee1a9ca5b5c0b859843261f14c7f937349599d93b
 std_msgs/msg/Header f49fb3ae2cf070f793645ff749683ac6b06203e41c891e17701b1cb597ce6a01
+std_msgs/msg/String df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18
 std_msgs/msg/Float64 705ba9c3d1a09df43737eb67095534de36fd426c0587779bda2bc51fe790182a
 std_msgs/msg/ColorRGBA 77a7a5b9ae477306097665106e0413ba74440245b1f3d0c6d6405fe5c7813fe8
 geometry_msgs/msg/Vector3 cc12fe83e4c02719f1ce8070bfd14aecd40f75a96696a67a2a1f37f7dbb0765d
@@ -167,3 +170,49 @@ def test_unsupported_msg_syntax_is_refused() -> None:
 
 def test_dds_type_name_follows_ros2() -> None:
     assert dds_type_name("sensor_msgs/msg/JointState") == "sensor_msgs::msg::dds_::JointState_"
+
+
+def test_tail_sequence_encoder_equals_encode() -> None:
+    rng = np.random.default_rng(3)
+    name = "std_msgs/msg/Float64MultiArray"
+    for label in ("", "a", "axis0", "member"):  # every padding before the data
+        fixed = {"layout": {"dim": [{"label": label, "size": 3, "stride": 3}], "data_offset": 0}}
+        fast = cdr.tail_sequence_encoder(name, fixed)
+        for size in (0, 1, 3, 12):
+            values = rng.normal(size=size)
+            assert fast(values) == cdr.encode(name, {**fixed, "data": values})
+    joints = cdr.tail_sequence_encoder("sensor_msgs/msg/JointState", {"name": ["m0"]})
+    assert joints(np.array([2.5])) == cdr.encode(
+        "sensor_msgs/msg/JointState", {"name": ["m0"], "effort": [2.5]}
+    )
+
+
+def test_tail_sequence_encoder_needs_a_numeric_last_field() -> None:
+    with pytest.raises(MessageError, match="not a numeric sequence"):
+        cdr.tail_sequence_encoder("std_msgs/msg/Header", {})
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    name=st.sampled_from(sorted(MESSAGES)),
+    data=st.binary(min_size=0, max_size=96),
+    damage=st.integers(min_value=0, max_value=95),
+)
+def test_any_bytes_decode_or_raise_a_message_error(name: str, data: bytes, damage: int) -> None:
+    """What arrives from the network is untrusted: never another exception, never a hang."""
+    rng = np.random.default_rng(damage)
+    valid = bytearray(cdr.encode(name, _random_value(name, rng)))
+    if damage < len(valid):
+        valid[damage] ^= 0xFF  # one corrupt byte in a real message
+    for payload in (bytes(valid), cdr.CDR_LE_HEADER + data):
+        try:
+            cdr.decode(name, payload)
+        except MessageError:
+            pass
+
+
+def test_a_string_longer_than_the_buffer_is_refused_not_cut() -> None:
+    data = cdr.encode("std_msgs/msg/String", {"data": "hello"})
+    longer = data[:4] + (200).to_bytes(4, "little") + data[8:]
+    with pytest.raises(MessageError, match="runs past"):
+        cdr.decode("std_msgs/msg/String", longer)

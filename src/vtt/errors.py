@@ -77,14 +77,6 @@ class ModuleTimeout(BackendError, TimeoutError):
     """A member module did not answer in time."""
 
 
-class MessageError(VttError, ValueError):
-    """A ROS 2 message definition, value or CDR buffer is invalid (the message names the field)."""
-
-
-class LogFileError(VttError, ValueError):
-    """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
-
-
 class UnsupportedSettingError(BackendError, ValueError):
     """A backend cannot apply a module setting (the message names the field and why)."""
 
@@ -92,6 +84,14 @@ class UnsupportedSettingError(BackendError, ValueError):
 class RecordingError(VttError, ValueError):
     """A tick's values do not match the recorder's declared columns, or a saved
     recording cannot be read."""
+
+
+class MessageError(VttError, ValueError):
+    """A ROS 2 message definition, value or CDR buffer is invalid (the message names the field)."""
+
+
+class LogFileError(VttError, ValueError):
+    """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
 
 
 class MissingDependencyError(VttError, ImportError):

@@ -4,9 +4,10 @@ MCAP (https://mcap.dev/spec) is a sequence of records (opcode, length, content)
 between two magic strings. :class:`McapWriter` writes the header, every schema,
 channel and metadata record straight into the file when it is declared, and
 messages in chunks (zstd-compressed, each followed by its message indexes), closed
-after ``chunk_seconds`` of message time (or of wall time, whichever comes first)
-and flushed at once: a process killed with SIGKILL loses at most that much data,
-and every chunk before it reads with any streaming MCAP reader. :meth:`finish`
+after ``chunk_seconds`` of message time (or of wall time, whichever comes first;
+never between two messages of the same time) and flushed at once: a process
+killed with SIGKILL loses at most that much data, and every chunk before it reads
+with any streaming MCAP reader. :meth:`finish`
 adds the data-end record, the summary (schemas, channels, statistics, chunk and
 metadata indexes, summary offsets) and the footer that make a finished,
 indexed file.
@@ -216,11 +217,19 @@ class McapWriter:
     # --- messages -------------------------------------------------------------------------
     def write(self, channel_id: int, log_time: int, data: bytes, publish_time: int = -1) -> None:
         """Add one message at ``log_time`` [ns] (``publish_time`` defaults to it)."""
+        if self._finished:
+            raise LogFileError("the MCAP file is finished: no message can follow its summary")
         if channel_id not in self.channels:
             raise LogFileError(f"unknown channel id {channel_id}")
-        if self._chunk and (
-            log_time - self._chunk_start >= self._chunk_ns
-            or time.monotonic() - self._chunk_opened >= self._chunk_wall
+        # Only between messages of different times, so that the messages of one instant
+        # (a control tick) share a chunk: a kill never leaves half a tick.
+        if (
+            self._chunk
+            and log_time != self._chunk_end
+            and (
+                log_time - self._chunk_start >= self._chunk_ns
+                or time.monotonic() - self._chunk_opened >= self._chunk_wall
+            )
         ):
             self.close_chunk()
         if not self._chunk:
