@@ -40,6 +40,7 @@ from vtt.control.registry import make_controller
 from vtt.control.trajectories import Circle, ForceRamp, MinimumJerk, paper_trajectory
 from vtt.core.runner import run
 from vtt.experiments import manipulation, octahedron
+from vtt.experiments.grasp_trial import grasp_controller_config
 from vtt.sim.backend import SimBackend
 from vtt.sim.scene import Scene, wooden_cube
 from vtt.truss.library import GRASP_NODES, configuration
@@ -70,7 +71,7 @@ def config_for(name: str, truss, nodes) -> ControllerConfig:
     """The experiments' configuration: a two-node grasp gets its selection (decoupled)."""
     if len(nodes) == 2:
         p = [truss.positions[truss.node_index(n)] for n in nodes]
-        return manipulation.grasp_controller_config(name, nodes, grasp_axis(*p))
+        return grasp_controller_config(name, nodes, grasp_axis(*p))
     return ControllerConfig(tuple(nodes))
 
 

@@ -23,8 +23,9 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from vtt.experiments.common import calibrated_params, experiment_module, run_trials
+from vtt.experiments.common import calibrated_params, experiment_module
 from vtt.experiments.manipulation import PAPER_RMSE
+from vtt.experiments.running import run_trials
 
 #: Experiment 2's trials shown (the paper: hold within ~5 %).
 NODE_FORCE_TRIALS = ("tetrahedron/x/10N/paper", "tetrahedron/z/50N/paper", "pyramid/z/10N/paper")

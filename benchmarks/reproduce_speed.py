@@ -20,7 +20,8 @@ import sys
 import tempfile
 import time
 
-from vtt.experiments.common import available_experiments, load_results, reproduce
+from vtt.experiments.common import available_experiments
+from vtt.experiments.running import load_results, reproduce
 
 AIMS = {"quick": 20.0, "full": 120.0}
 

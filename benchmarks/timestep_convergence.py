@@ -23,7 +23,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from vtt.experiments.common import calibrated_params, experiment_module, run_trials
+from vtt.experiments.common import calibrated_params, experiment_module
+from vtt.experiments.running import run_trials
 
 #: Trials of the full protocol compared by default, by experiment and trial name.
 DEFAULT_TRIALS = {

@@ -5,21 +5,13 @@ import json
 import numpy as np
 import pytest
 
-import vtt.sim.backend
 from vtt.core.recorder import Recording
 from vtt.errors import SimulationError
-from vtt.experiments import actuator, common, node_force
-from vtt.experiments.common import (
-    ExperimentError,
-    TrialSpec,
-    calibrated_params,
-    experiment_module,
-    params_with,
-    report,
-    reproduce,
-    run_one,
-)
+from vtt.experiments import actuator, backends, common, node_force, running
+from vtt.experiments.common import TrialSpec, calibrated_params, experiment_module, params_with
+from vtt.experiments.errors import ExperimentError
 from vtt.experiments.force_response import dead_zone_steps, ramp_hold_metrics
+from vtt.experiments.running import report, reproduce, run_one
 
 SUBSET = ["spiral_zipper", "node_force"]
 
@@ -139,8 +131,8 @@ def test_report_rebuilds_from_saved_results_without_simulating(quick_run, monkey
     def no_simulation(*args, **kwargs):
         raise AssertionError("the report must not simulate")
 
-    monkeypatch.setattr(actuator, "SimBackend", no_simulation)
-    monkeypatch.setattr(vtt.sim.backend, "SimBackend", no_simulation)  # every other experiment
+    monkeypatch.setattr(backends, "SimBackend", no_simulation)  # the one place backends are built
+    monkeypatch.setattr(backends, "EmulatorBackend", no_simulation)
     (out / "report.md").unlink()
     (out / "summary.json").unlink()
     rebuilt = report(out)
@@ -214,7 +206,7 @@ def test_reproduce_refuses_an_unknown_controller_naming_the_valid_ones(tmp_path)
 def test_each_experiment_estimates_the_simulated_time_its_trials_record(quick_run, tmp_path):
     """The scheduling estimate against the recordings' own clocks (one control period)."""
     out, _ = quick_run
-    _, results = common.load_results(out)
+    _, results = running.load_results(out)
     for name in ("manipulation", "octahedron"):  # one quick trial of each long experiment
         spec = experiment_module(name).trials(True, ("paper",))[0]
         results.append(run_one(spec, calibrated_params(), tmp_path))
@@ -222,5 +214,5 @@ def test_each_experiment_estimates_the_simulated_time_its_trials_record(quick_ru
     for result in results:
         base = tmp_path if result.spec.experiment in ("manipulation", "octahedron") else out
         recorded = Recording.load(base / result.recording)["time"][-1]
-        estimate = common.expected_seconds(result.spec)
+        estimate = running.expected_seconds(result.spec)
         assert abs(estimate - recorded) <= 0.021, result.spec.name

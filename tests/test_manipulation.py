@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
+from vtt.control.config import CONTROL_PERIOD
+from vtt.control.reference import Reference
+from vtt.core.recorder import Recording
 from vtt.experiments import manipulation as m
-from vtt.experiments.common import TrialResult, TrialSpec, calibrated_params
+from vtt.experiments.backends import BackendFactory
+from vtt.experiments.common import SIM, TrialResult, TrialSpec, calibrated_params
+from vtt.experiments.grasp_trial import run_grasp_trial
 
 
 def test_rmse_of_a_sine_is_its_amplitude_over_root_two_and_of_a_constant_its_magnitude():
@@ -110,3 +116,43 @@ def test_the_cube_is_held_through_a_short_grasp_with_the_paper_controller(tmp_pa
     assert result.metrics["max_slip"] < 0.01
     assert result.metrics["rmse_force"] < 10.0  # 60 N squeeze reached and held
     assert (tmp_path / result.recording).exists()
+
+
+def test_a_rejected_tick_keeps_every_column_and_the_invalid_ticks_metric_counts_it(tmp_path):
+    spec = TrialSpec(m.NAME, "xy_circle/paper/seed1", "paper", 1,
+                     {"trajectory": "xy_circle", "motion_time": 1.0})  # fmt: skip
+    trial = m.grasp_trial(spec, calibrated_params())
+    bad_tick = 40
+
+    class OneBadTick(m.TrialReference):
+        def __call__(self, t: float) -> Reference:
+            if round(t / CONTROL_PERIOD) == bad_tick:  # one tick with an unusable reference
+                return Reference({n: np.full(3, np.nan) for n in m.GRASP_NODES[m.CONFIGURATION]})
+            return super().__call__(t)
+
+    good = trial.reference
+    assert isinstance(good, m.TrialReference)
+    broken = replace(trial, reference=OneBadTick(good.grasp, good.motion_time))
+    result = run_grasp_trial(spec, broken, calibrated_params(), tmp_path, SIM,
+                             m.outcome_metrics, m.outcome_failure)  # fmt: skip
+    assert result.metrics["invalid_ticks"] == 1
+    rec = Recording.load(tmp_path / result.recording)
+    assert {c.name for c in rec.columns} == set(rec.signals)
+    for name in ("node_positions", "F_cmd", "F_meas", "true_node_positions", "box_cube_position"):
+        assert len(rec[name]) == len(rec["time"]), name
+    assert not rec["cmd_valid"][bad_tick] and rec["rejected"][bad_tick]
+    assert np.isnan(rec["F_meas"][bad_tick]).all()
+    assert np.isfinite(rec["F_meas"][bad_tick + 1]).all()
+    assert math.isfinite(result.metrics["rmse_force"])  # the rejected tick's NaN left out
+
+
+def test_the_emulator_runs_the_grasp_through_firmware_protocol_and_bridge(tmp_path):
+    spec = TrialSpec(m.NAME, "xy_circle/paper/seed1", "paper", 1,
+                     {"trajectory": "xy_circle", "motion_time": 1.0})  # fmt: skip
+    sim = m.run_trial(spec, calibrated_params(), tmp_path / "sim")
+    emulated = m.run_trial(spec, calibrated_params(), tmp_path / "emu", BackendFactory("emulator"))
+    assert sim.failure is None and emulated.failure is None
+    assert emulated.metrics["held"] is True
+    # the same physics behind a different chain: close, not equal
+    assert emulated.metrics["rmse_force"] == pytest.approx(sim.metrics["rmse_force"], abs=3.0)
+    assert emulated.metrics["rmse_z"] == pytest.approx(sim.metrics["rmse_z"], abs=5e-3)

@@ -44,7 +44,7 @@ import numpy as np
 
 from vtt.backends.bridge import HardwareBackend, SerialHost
 from vtt.backends.robot import Robot, RobotModule
-from vtt.core.backend import Backend, LinkStatistics
+from vtt.core.backend import Backend, LinkStatistics, SceneControl
 from vtt.core.recorder import Column
 from vtt.core.signals import MemberCommand, ModuleSettings, Observation
 from vtt.errors import BackendError
@@ -612,6 +612,10 @@ class EmulatorBackend(Backend):
 
     def zero_length(self, lengths: Mapping[str, float]) -> None:
         self.bridge.zero_length(lengths)
+
+    @property
+    def scene(self) -> SceneControl:
+        return self.emulator.plant.scene_control
 
     def record_columns(self) -> tuple[Column, ...]:
         return self.emulator.plant.record_columns()

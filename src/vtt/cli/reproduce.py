@@ -1,4 +1,4 @@
-"""``vtt reproduce``: the paper's experiments in the digital twin, and the report."""
+"""``vtt reproduce``: the paper's experiments on the twin or the emulator, and the report."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from vtt.cli.common import add_command
+from vtt.experiments.backends import BACKENDS
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
@@ -20,6 +21,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         jobs=args.jobs,
         seed=args.seed,
         command=" ".join(["vtt", *sys.argv[1:]]),
+        backend=args.backend,
         **options,
     )
     print(f"report: {Path(args.out) / 'report.md'}")
@@ -30,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         sub,
         "reproduce",
         cmd_reproduce,
-        "Run the paper's experiments in the digital twin and write the report.",
+        "Run the paper's experiments in the digital twin (or on the emulator) and write the "
+        "report.",
     )
     p.add_argument("--out", default="results", help="output directory (default: results)")
     p.add_argument("--quick", action="store_true", help="a reduced set, one trial each")
@@ -42,3 +45,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPUs)")
     p.add_argument("--seed", type=int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--backend",
+        choices=BACKENDS,
+        default="sim",
+        help="what runs the experiments: sim (the digital twin, default) or emulator (the "
+        "real firmware, wire protocol and bridge on the twin)",
+    )

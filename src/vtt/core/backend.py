@@ -18,6 +18,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from vtt.core.recorder import Column
 from vtt.core.signals import MemberCommand, ModuleSettings, Observation
 from vtt.errors import BackendError, UnsupportedSettingError
@@ -67,6 +69,29 @@ class LinkStatistics:
 
     members: Mapping[str, MemberLink]
     counters: Mapping[str, int] = field(default_factory=dict)
+
+
+class SceneControl(abc.ABC):
+    """What an experiment does to the world around the robot, as typed events: on the twin
+    the simulator does it; on the robot an operator does (a backend without a scene says
+    so). Positions are the true ones, in the world frame [m]."""
+
+    @abc.abstractmethod
+    def remove_object(self, name: str) -> None:
+        """Take object ``name`` away (a stand under a handed-over object): it stops touching
+        anything."""
+
+    @abc.abstractmethod
+    def object_position(self, name: str) -> np.ndarray:
+        """Centre of object ``name`` now [m], (3,)."""
+
+    @abc.abstractmethod
+    def node_positions(self) -> np.ndarray:
+        """Every node's position now [m], (N, 3) in truss order."""
+
+    @abc.abstractmethod
+    def snapshot(self) -> np.ndarray:
+        """The whole state of the scene now, to be drawn later (a flat float array)."""
 
 
 def unsupported(setting: str, why: str) -> UnsupportedSettingError:
@@ -128,6 +153,15 @@ class Backend(abc.ABC):
     def stop(self) -> None:
         """Put every module in hold (PWM 0). Must always reach the modules."""
         self.write({name: MemberCommand.hold() for name in self.member_names})
+
+    @property
+    def scene(self) -> SceneControl:
+        """The scene around the robot, for an experiment's scene events; a backend that has
+        none (the real robot) raises :class:`~vtt.errors.BackendError` saying so."""
+        raise BackendError(
+            f"{type(self).__name__} has no scene control: on the robot an operator places and "
+            "removes objects"
+        )
 
     def record_columns(self) -> tuple[Column, ...]:
         """The extra signals :meth:`record` gives on every tick (true positions,

@@ -2,22 +2,22 @@
 
 ``reproduce`` runs them all (``vtt reproduce``), ``report`` rebuilds the report
 from saved results (``vtt report``), ``calibrate`` fits the simulator's unknown
-physical parameters once (``vtt calibrate``). See :mod:`vtt.experiments.common`.
+physical parameters once (``vtt calibrate``). See :mod:`vtt.experiments.common`;
+:mod:`vtt.experiments.backends` is the one place an experiment gets a backend from.
 """
 
 from vtt.experiments.common import (
     EXPERIMENTS,
     Experiment,
-    ExperimentError,
     TrialResult,
     TrialSpec,
     TwinParams,
     calibrated_params,
     experiment_module,
-    report,
-    reproduce,
     scene_options,
 )
+from vtt.experiments.errors import ExperimentError
+from vtt.experiments.running import report, reproduce
 
 
 def calibrate(out_path=None, quick: bool = False) -> dict:

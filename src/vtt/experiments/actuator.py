@@ -35,7 +35,12 @@ from vtt.core.signals import (
     Observation,
     signal,
 )
+from vtt.experiments import plots
+from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
+    SIM,
+    Agreement,
+    AgreementSection,
     TrialResult,
     TrialSpec,
     recording_path,
@@ -48,7 +53,8 @@ from vtt.experiments.force_response import (
     ramp_hold_duration,
     ramp_hold_metrics,
 )
-from vtt.sim.backend import SimBackend, SimParams
+from vtt.experiments.markdown import fmt, image_lines, table
+from vtt.sim.backend import SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss import parameters as hw
 from vtt.truss.model import PINNED, Member, Node, Truss
@@ -159,13 +165,13 @@ def simulated_seconds(spec: TrialSpec) -> float:
 
 def run_bench(
     target: float, sim: SimParams, seed: int, hold_time: float = HOLD_TIME,
-    metadata: dict | None = None,
+    metadata: dict | None = None, make_backend: BackendFactory = SIM,
 ) -> tuple[Recording, dict[str, Any]]:  # fmt: skip
     """One ramp to ``target`` [N] on the bench: the recording and its metrics."""
-    backend = SimBackend(bench_scene(sim), sim, seed)
     controller = BenchRamp(target)
     duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
-    recording = run(controller, backend, lambda t: None, duration, CONTROL_PERIOD, metadata)
+    with make_backend(bench_scene(sim), sim, seed) as backend:
+        recording = run(controller, backend, lambda t: None, duration, CONTROL_PERIOD, metadata)
     force = tared(recording, np.array([0.0, 0.0, 1.0]), SETTLE_TIME)
     recording.add(MEASURED_FORCE, force)
     metrics = ramp_hold_metrics(recording["time"], force, target, RAMP_RATE, SETTLE_TIME)
@@ -184,12 +190,13 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
     ]
 
 
-def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
+def run_trial(
+    spec: TrialSpec, sim: SimParams, out_dir: Path, make_backend: BackendFactory = SIM
+) -> TrialResult:
     target = float(spec.params["target"])
     meta = trial_metadata(spec, sim)
-    recording, metrics = run_bench(
-        target, sim, spec.seed, float(spec.params.get("hold_time", HOLD_TIME)), meta
-    )
+    hold = float(spec.params.get("hold_time", HOLD_TIME))
+    recording, metrics = run_bench(target, sim, spec.seed, hold, meta, make_backend)
     path = recording_path(spec)
     recording.save(Path(out_dir) / path)
     failure = None
@@ -246,8 +253,6 @@ def summarize(results: list[TrialResult]) -> dict:
 
 def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tuple[str, Path]]:
     """Fig. 10 redrawn: (a) the 10-50 N ramps, (b) the 100-200 N ramps."""
-    from vtt.experiments.report import force_response_figure
-
     out_dir = Path(out_dir)
     groups = {
         "a": [r for r in results if r.spec.params["target"] <= 50.0],
@@ -265,7 +270,7 @@ def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tu
                            rec["ramp_setpoint"]))  # fmt: skip
         if not curves:
             continue
-        path = force_response_figure(
+        path = plots.force_response_figure(
             out_dir, f"fig10{panel}_spiral_zipper", curves, "force at the bench load cell [N]",
             f"Fig. 10{panel}: single spiral zipper, 10 N/s ramps",
         )  # fmt: skip
@@ -276,8 +281,6 @@ def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tu
 
 def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
     """Experiment 1's Markdown: the table of ramps, the paper's claims, Fig. 10."""
-    from vtt.experiments.report import fmt, image_lines, table
-
     rows = []
     for key, m in summary["ramps"].items():
         rows.append([
@@ -327,3 +330,17 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
 
 def _yes_no(value: bool | None) -> str:
     return "not measured" if value is None else ("yes" if value else "no")
+
+
+def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:
+    """None: the bench runs no high-level controller."""
+    return []
+
+
+def comparison_notes(summary: dict) -> list[str]:
+    return []
+
+
+def agreement(summary: dict) -> AgreementSection:
+    """The paper's claims on Fig. 10 (the summary's ``agreement`` rows)."""
+    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))

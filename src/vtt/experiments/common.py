@@ -1,19 +1,20 @@
 """What every experiment shares: trials, results, the registry, running them, the parameters.
 
-An experiment is a module with five module-level functions (:class:`Experiment`):
-``trials`` lists its :class:`TrialSpec` s, ``run_trial`` runs one in the digital
-twin and saves its :class:`~vtt.core.runner.Recording`, ``summarize`` turns
+An experiment is a module with module-level functions (:class:`Experiment`):
+``trials`` lists its :class:`TrialSpec` s, ``run_trial`` runs one on a backend
+from a :class:`~vtt.experiments.backends.BackendFactory` (it never knows which)
+and saves its :class:`~vtt.core.recorder.Recording`, ``summarize`` turns
 its results into its section of ``summary.json``, ``figures`` draws them and
 ``report_section`` writes its Markdown. :func:`reproduce` runs every registered
-experiment over several processes and writes, under the output directory::
+experiment (:mod:`vtt.experiments.running`) and writes, under the output directory::
 
     runs/<experiment>/<trial name>.npz   every trial's Recording (docs/results-format.md)
     results.json                          {"meta": ..., "trials": [TrialResult...]}
     summary.json                          {<experiment>: its summary, ...}
     report.md, figures/*.png              the report (vtt.experiments.report)
 
-:func:`report` rebuilds ``summary.json`` and the report from ``results.json``
-and the saved runs, without simulating.
+:func:`~vtt.experiments.running.report` rebuilds ``summary.json`` and the report
+from ``results.json`` and the saved runs, without simulating.
 
 The simulator's physical parameters are the calibrated ones
 (:func:`calibrated_params`, from ``calibration.json`` written by ``vtt calibrate``)
@@ -22,23 +23,16 @@ and are the same for every experiment: no per-experiment tuning.
 
 from __future__ import annotations
 
-import datetime
 import importlib
 import json
-import multiprocessing
-import os
-import subprocess
-import sys
-import time
-import traceback
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
 
-from vtt.errors import VttError
+from vtt.experiments.backends import BackendFactory
+from vtt.experiments.errors import ExperimentError
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP
 
@@ -63,9 +57,8 @@ SEED_STRIDE = 1000
 
 RESULTS_FORMAT = "vtt-results/1"
 
-
-class ExperimentError(VttError, RuntimeError):
-    """An experiment is unknown, missing, or its saved results cannot be read."""
+#: The default backend: the digital twin.
+SIM = BackendFactory("sim")
 
 
 @dataclass(frozen=True)
@@ -135,6 +128,41 @@ class TrialResult:
         )
 
 
+@dataclass(frozen=True)
+class Agreement:
+    """One of the paper's numbers or claims beside ours.
+
+    Attributes:
+        claim: What the paper reports (one line).
+        paper: The paper's value (a number, or text such as "yes").
+        ours: Ours, in the same terms.
+        agrees: Whether ours bears the paper out; None when not measured.
+    """
+
+    claim: str
+    paper: Any
+    ours: Any
+    agrees: bool | None
+
+    @property
+    def verdict(self) -> str:
+        if self.agrees is None:
+            return "not measured"
+        return "agrees" if self.agrees else "**disagrees**"
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class AgreementSection:
+    """An experiment's part of the report's agreement section: rows of the shared table
+    and Markdown lines of its own below it."""
+
+    rows: tuple[Agreement, ...] = ()
+    notes: tuple[str, ...] = ()
+
+
 class Experiment(Protocol):
     """The module-level functions of an experiment module."""
 
@@ -142,7 +170,10 @@ class Experiment(Protocol):
 
     def trials(self, quick: bool, controllers: Sequence[str]) -> list[TrialSpec]: ...
 
-    def run_trial(self, spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult: ...
+    def run_trial(
+        self, spec: TrialSpec, sim: SimParams, out_dir: Path, make_backend: BackendFactory
+    ) -> TrialResult:
+        """Run ``spec`` on a backend from ``make_backend`` and save its recording."""
 
     def summarize(self, results: list[TrialResult]) -> dict: ...
 
@@ -157,9 +188,17 @@ class Experiment(Protocol):
         estimate the time left."""
 
     def report_section(self, summary: dict, figures: list[tuple[str, Path]]) -> str:
-        """Markdown, starting with a "## Experiment N: ..." heading. A summary may hold an
-        ``"agreement"`` list of {claim, paper, ours, agrees} rows for the report's
-        agreement section."""
+        """Markdown, starting with a "## Experiment N: ..." heading."""
+
+    def comparison_columns(self, summary: dict, controller: str) -> list[tuple[str, str]]:
+        """(header, cell) of ``controller`` for the report's table of controllers (the same
+        headers for every controller; none for an experiment without controllers)."""
+
+    def comparison_notes(self, summary: dict) -> list[str]:
+        """Markdown lines below the table of controllers."""
+
+    def agreement(self, summary: dict) -> AgreementSection:
+        """The paper's numbers and claims beside ours, for the report's agreement section."""
 
 
 # --- registry --------------------------------------------------------------------------------
@@ -303,275 +342,17 @@ def params_to_json(sim: SimParams) -> dict[str, Any]:
 
 
 # --- running ---------------------------------------------------------------------------------
-def controller_and_twin(
-    name: str,
-    truss: Any,
-    scene: Any,
-    sim: SimParams,
-    seed: int,
-    config: Any,
-    grasp_nodes: Sequence[str] = (),
-) -> tuple[Any, Any]:
-    """The controller called ``name`` and a digital twin to run it on.
-
-    The runner applies the module settings the controller relies on (vtt-plus's
-    dead-zone compensation); ``grasp_nodes`` go to the ``length`` controller, the
-    one that needs them.
-    """
-    from vtt.control.registry import make_controller
-    from vtt.sim.backend import SimBackend
-
-    options = {"grasp_nodes": tuple(grasp_nodes)} if name == "length" and grasp_nodes else {}
-    controller = make_controller(name, truss, config, **options)
-    backend = SimBackend(scene, sim, seed=seed)
-    return controller, backend
-
-
 def recording_path(spec: TrialSpec) -> Path:
     """Where a trial's Recording goes, relative to the output directory."""
     return Path("runs") / spec.experiment / f"{spec.name}.npz"
 
 
+def snapshot_path(spec: TrialSpec) -> Path:
+    """Where a trial's snapshot physics states go, relative to the output directory."""
+    path = recording_path(spec)
+    return path.with_name(path.stem + "_snapshots.npy")
+
+
 def trial_metadata(spec: TrialSpec, sim: SimParams) -> dict[str, Any]:
     """The metadata every saved run carries: its spec, seed and simulator parameters."""
     return {"spec": spec.to_json(), "seed": spec.seed, "sim": params_to_json(sim)}
-
-
-def run_one(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
-    """Run one trial; an exception becomes a recorded failure, never a retry."""
-    start = time.perf_counter()
-    try:
-        result = experiment_module(spec.experiment).run_trial(spec, sim, Path(out_dir))
-    except Exception as exc:  # noqa: BLE001 - a failed trial is a result, shown in the report
-        detail = traceback.format_exc(limit=-3)
-        result = TrialResult(
-            spec, {"exception": detail}, None, failure=f"{type(exc).__name__}: {exc}"
-        )
-    result.wall_time = time.perf_counter() - start
-    return result
-
-
-def expected_seconds(spec: TrialSpec) -> float:
-    """Simulated time of a trial [s], as its experiment estimates it."""
-    return float(experiment_module(spec.experiment).simulated_seconds(spec))
-
-
-class Progress:
-    """Which experiment, which trial, time left: one line per finished trial on stderr.
-
-    Time left: the elapsed time scaled by the simulated time still to run over the
-    simulated time done (trials differ a hundredfold in length).
-    """
-
-    def __init__(self, specs: Sequence[TrialSpec], stream=None) -> None:
-        self.total = len(specs)
-        self.done = 0
-        self.work = sum(expected_seconds(s) for s in specs)
-        self.work_done = 0.0
-        self.start = time.perf_counter()
-        self.stream = stream if stream is not None else sys.stderr
-
-    def update(self, result: TrialResult) -> None:
-        self.done += 1
-        self.work_done += expected_seconds(result.spec)
-        elapsed = time.perf_counter() - self.start
-        left = elapsed / max(self.work_done, 1e-9) * max(self.work - self.work_done, 0.0)
-        status = "FAILED " + (result.failure or "") if result.failure else "ok"
-        spec = result.spec
-        print(
-            f"[{self.done:>{len(str(self.total))}}/{self.total}] {spec.experiment}: {spec.name} "
-            f"({result.wall_time:.1f} s) {status} | elapsed {elapsed:.0f} s, ~{left:.0f} s left",
-            file=self.stream,
-            flush=True,
-        )
-
-
-def run_trials(
-    specs: Sequence[TrialSpec], sim: SimParams, out_dir: Path, jobs: int = 1, progress=None
-) -> list[TrialResult]:
-    """Run ``specs`` over ``jobs`` processes; results in the order of ``specs``."""
-    out_dir = Path(out_dir)
-    results: list[TrialResult | None] = [None] * len(specs)
-    if jobs <= 1 or len(specs) <= 1:
-        for i, spec in enumerate(specs):
-            results[i] = run_one(spec, sim, out_dir)
-            if progress:
-                progress.update(results[i])
-        return [r for r in results if r is not None]
-    # Spawn: the same behaviour on every platform, and no forked MuJoCo state.
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(specs)), mp_context=context) as pool:
-        # Longest first, so that the short trials fill the tail instead of one worker
-        # finishing a long trial alone.
-        order = sorted(range(len(specs)), key=lambda i: -expected_seconds(specs[i]))
-        futures = {pool.submit(run_one, specs[i], sim, out_dir): i for i in order}
-        for future in as_completed(futures):
-            i = futures[future]
-            try:
-                results[i] = future.result()
-            except Exception as exc:  # noqa: BLE001 - the worker itself died
-                results[i] = TrialResult(
-                    specs[i], {}, None, failure=f"worker failed: {type(exc).__name__}: {exc}"
-                )
-            if progress:
-                progress.update(results[i])
-    return [r for r in results if r is not None]
-
-
-def git_revision() -> str | None:
-    """The source tree's git revision (with "+dirty" for local changes), if it is a checkout."""
-    root = Path(__file__).resolve().parents[3]
-    try:
-        rev = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=True,
-        ).stdout.strip()  # fmt: skip
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=5, check=True,
-        ).stdout.strip()  # fmt: skip
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return rev + ("+dirty" if dirty else "")
-
-
-def reproduce(
-    out_dir: str | Path = "results",
-    quick: bool = False,
-    controllers: Sequence[str] = DEFAULT_CONTROLLERS,
-    jobs: int | None = None,
-    seed: int = 0,
-    experiments: Sequence[str] | None = None,
-    command: str | None = None,
-) -> dict[str, Any]:
-    """Run the paper's experiments in the digital twin and write the results and the report.
-
-    Args:
-        out_dir: Output directory (created).
-        quick: A reduced set, one trial each.
-        controllers: Controllers to compare (each experiment uses those that apply).
-        jobs: Worker processes (default: the number of CPUs).
-        seed: Base seed; the same seed gives the same numbers.
-        experiments: A subset of the registered experiments (default: every one present).
-        command: The command line to quote in the report.
-
-    Returns:
-        The summary (what ``summary.json`` holds).
-    """
-    out_dir = Path(out_dir)
-    jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
-    if jobs < 1:
-        raise ExperimentError(f"jobs must be >= 1, got {jobs}")
-    from vtt.control.registry import CONTROLLERS
-
-    controllers = tuple(controllers)
-    if not controllers:
-        raise ExperimentError("give at least one controller")
-    unknown = [c for c in controllers if c not in CONTROLLERS]
-    if unknown:
-        raise ExperimentError(f"unknown controllers {unknown}; available: {sorted(CONTROLLERS)}")
-    available = available_experiments()
-    names = list(EXPERIMENTS) if experiments is None else list(experiments)
-    for name in names:
-        if name not in EXPERIMENTS:
-            raise ExperimentError(f"unknown experiment '{name}'; available: {sorted(EXPERIMENTS)}")
-    missing = {n: available[n] for n in names if available[n] is not None}
-    if experiments is not None and missing:
-        raise ExperimentError("; ".join(str(v) for v in missing.values()))
-    names = [n for n in names if n not in missing]
-    for name in missing:
-        print(f"note: skipping experiment '{name}': {missing[name]}", file=sys.stderr)
-
-    specs: list[TrialSpec] = []
-    for name in names:
-        for spec in experiment_module(name).trials(quick, controllers):
-            specs.append(replace(spec, seed=SEED_STRIDE * seed + spec.seed))
-    sim = calibrated_params()
-    started = datetime.datetime.now(datetime.UTC)
-    t0 = time.perf_counter()
-    print(
-        f"vtt reproduce: {len(specs)} trials of {', '.join(names)} on {jobs} process(es)",
-        file=sys.stderr,
-    )
-    results = run_trials(specs, sim, out_dir, jobs, Progress(specs))
-    meta = {
-        "format": RESULTS_FORMAT,
-        "command": command or _default_command(quick, controllers, jobs, seed, out_dir),
-        "seed": seed,
-        "quick": quick,
-        "controllers": list(controllers),
-        "jobs": jobs,
-        "experiments": names,
-        "skipped": missing,
-        "date": started.isoformat(timespec="seconds"),
-        "git_revision": git_revision(),
-        "wall_time": time.perf_counter() - t0,
-        "sim": params_to_json(sim),
-        "fitted": list(fitted_names()),
-        "calibration": _calibration_brief(),
-    }
-    out_dir.mkdir(parents=True, exist_ok=True)
-    data = {"meta": meta, "trials": [r.to_json() for r in results]}
-    (out_dir / "results.json").write_text(json.dumps(data, indent=1, default=_json_default))
-    return report(out_dir)
-
-
-def _calibration_brief() -> dict[str, Any] | None:
-    """The calibration record without its per-point search log (for the report)."""
-    record = load_calibration()
-    return None if record is None else {k: v for k, v in record.items() if k != "search"}
-
-
-def _default_command(quick, controllers, jobs, seed, out_dir) -> str:
-    parts = ["vtt reproduce", f"--out {out_dir}"]
-    if quick:
-        parts.append("--quick")
-    if tuple(controllers) != DEFAULT_CONTROLLERS:
-        parts += [f"--controller {c}" for c in controllers]
-    parts.append(f"--jobs {jobs}")
-    if seed:
-        parts.append(f"--seed {seed}")
-    return " ".join(parts)
-
-
-def _json_default(value: Any) -> Any:
-    if hasattr(value, "tolist"):
-        return value.tolist()
-    if isinstance(value, Path):
-        return value.as_posix()
-    raise TypeError(f"not JSON-able: {value!r}")
-
-
-def load_results(out_dir: str | Path) -> tuple[dict[str, Any], list[TrialResult]]:
-    """``results.json`` of ``out_dir``: the run's metadata and every TrialResult."""
-    path = Path(out_dir) / "results.json"
-    if not path.exists():
-        raise ExperimentError(f"no results in {out_dir}: {path} is missing; run vtt reproduce")
-    try:
-        data = json.loads(path.read_text())
-        return data["meta"], [TrialResult.from_json(r) for r in data["trials"]]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ExperimentError(f"cannot read {path}: {exc}") from exc
-
-
-def summarize(results: Sequence[TrialResult]) -> dict[str, Any]:
-    """Every experiment's ``summarize`` over its own results, keyed by experiment."""
-    by_experiment: dict[str, list[TrialResult]] = {}
-    for r in results:
-        by_experiment.setdefault(r.spec.experiment, []).append(r)
-    return {name: experiment_module(name).summarize(rs) for name, rs in by_experiment.items()}
-
-
-def report(out_dir: str | Path) -> dict[str, Any]:
-    """Rebuild ``summary.json`` and the report of ``out_dir`` from its saved results
-    (``results.json`` and ``runs/``), without simulating. Returns the summary."""
-    from vtt.experiments.report import write_report
-
-    out_dir = Path(out_dir)
-    meta, results = load_results(out_dir)
-    summary = summarize(results)
-    (out_dir / "summary.json").write_text(
-        json.dumps(summary, indent=1, sort_keys=False, default=_json_default)
-    )
-    write_report(out_dir, meta, results, summary)
-    return summary

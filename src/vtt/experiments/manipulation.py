@@ -56,23 +56,34 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import mujoco
 import numpy as np
 
-from vtt.control.config import CONTROL_PERIOD, K_INT, ControllerConfig
+from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.grasp import GraspReference, grasp_axis, grasp_force, grasp_width
 from vtt.control.reference import Reference
 from vtt.control.sequences import PAPER_FORCE_RAMP_RATE
 from vtt.control.trajectories import PAPER_TRAJECTORIES, ForceRamp, paper_trajectory
-from vtt.core.runner import run
+from vtt.core.recorder import Recording
+from vtt.experiments import plots
 from vtt.experiments.common import (
+    Agreement,
+    AgreementSection,
     TrialResult,
     TrialSpec,
-    controller_and_twin,
-    recording_path,
     scene_options,
-    trial_metadata,
+    snapshot_path,
 )
+from vtt.experiments.grasp_trial import (
+    DropWatch,
+    GraspOutcome,
+    GraspTrial,
+    RemoveObject,
+    carried_mass,
+    grasp_controller_config,
+    grasp_trial_runner,
+    rmse,
+)
+from vtt.experiments.markdown import fmt, ratio, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, WOODEN_CUBE_MASS, WOODEN_CUBE_SIZE, Box, Scene, wooden_cube
 from vtt.truss.library import GRASP_NODES, configuration
@@ -156,36 +167,9 @@ def scene(sim: SimParams | None = None) -> Scene:
 GRASP_AXIS = (0.0, 1.0, 0.0)
 
 
-def grasp_controller_config(name: str, nodes: Sequence[str], axis: Sequence[float]):
-    """Configuration of controller ``name`` for a two-node grasp along ``axis``.
-
-    ``decoupled``: position across the grasp axis, force along it (the classic
-    selection S = I − ê êᵀ). ``vtt-plus``: its integral action acts across the
-    grasp axis only. Along the axis the squeeze is the task: an integral of the
-    nodes' position errors there would wind up against the squeeze (the cube
-    turns a little in the grasp, the nodes close by a few millimetres, the
-    integral pushes them apart) and trade force error for position error.
-    """
-    e = np.asarray(axis, dtype=float) / np.linalg.norm(axis)
-    across = np.eye(3) - np.outer(e, e)
-    if name == "decoupled":
-        return ControllerConfig(tuple(nodes), position_axes={n: across for n in nodes})
-    if name == "vtt-plus":
-        return ControllerConfig(tuple(nodes), k_int=K_INT * across)
-    return ControllerConfig(tuple(nodes))
-
-
 def controller_config(name: str) -> ControllerConfig:
     """The controller configuration of this experiment for controller ``name``."""
     return grasp_controller_config(name, GRASP_NODES[CONFIGURATION], GRASP_AXIS)
-
-
-def carried_mass(controller: str, mass: float) -> float:
-    """Mass of the object the controller's F_des carries [kg]: ``mass`` for ``vtt-plus``
-    (the object's weight as a feed-forward, half per node, so it does not have to sag
-    ``m g / (2 k_pos)`` before eq. (6) lifts it), 0 for the others (the paper's F_des,
-    the squeeze only)."""
-    return float(mass) if controller == "vtt-plus" else 0.0
 
 
 def grasp_reference(
@@ -237,12 +221,6 @@ class TrialReference:
 
 
 # --- metrics -----------------------------------------------------------------------------------
-def rmse(error: np.ndarray) -> np.ndarray:
-    """Root mean square over the first axis (time) of an error signal, per column."""
-    error = np.asarray(error, dtype=float)
-    return np.sqrt(np.mean(error**2, axis=0))
-
-
 def trial_metrics(
     signals: Mapping[str, np.ndarray],
     reference: np.ndarray,
@@ -255,7 +233,8 @@ def trial_metrics(
 
     ``reference``: centre reference per tick [m], (T, 3); ``nodes``: the grasp
     nodes' indices; ``mask``: the ticks that count (the trajectory); ``ground``:
-    the ground height [m].
+    the ground height [m]. The position and force errors leave out the ticks whose
+    input the controller rejected (they measured nothing); ``invalid_ticks`` counts them.
     """
     a, b = nodes
     estimate = 0.5 * (signals["node_positions"][:, a] + signals["node_positions"][:, b])
@@ -263,7 +242,9 @@ def trial_metrics(
     cube = signals[f"box_{CUBE}_position"]
     F = signals["F_meas"]
     force = grasp_force(F[:, 0], F[:, 1], axis)
-    pos = rmse((estimate - reference)[mask])
+    # A rejected tick measured nothing (NaN estimates): the errors are over the others.
+    measured = mask & signals["cmd_valid"].astype(bool)
+    pos = rmse((estimate - reference)[measured])
     true = rmse((cube - reference)[mask])
     slip = np.linalg.norm(cube - true_mid, axis=1)[mask]
     off_ground = cube[mask, 2] - 0.5 * WOODEN_CUBE_SIZE > ground + GROUND_CLEARANCE
@@ -272,7 +253,7 @@ def trial_metrics(
         "rmse_x": float(pos[0]),
         "rmse_y": float(pos[1]),
         "rmse_z": float(pos[2]),
-        "rmse_force": float(rmse(force[mask] - GRASP_FORCE)),
+        "rmse_force": float(rmse(force[measured] - GRASP_FORCE)),
         "cube_rmse_x": float(true[0]),
         "cube_rmse_y": float(true[1]),
         "cube_rmse_z": float(true[2]),
@@ -316,91 +297,72 @@ def simulated_seconds(spec: TrialSpec) -> float:
     return ForceRamp(GRASP_FORCE, rate=GRASP_RAMP_RATE).duration + SETTLE_TIME + float(motion)
 
 
-def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
-    """Run one grasp-and-carry trial in the digital twin and save its recording."""
+def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
+    """The trial ``spec`` as a :class:`GraspTrial`: the squeeze, the stand taken away when
+    the motion starts, the cube watched for a drop, Fig. 14's snapshots on the first seed
+    of the snapshot trajectories."""
     the_scene = scene(sim)
     truss = the_scene.truss
     nodes = GRASP_NODES[CONFIGURATION]
-    index = (truss.node_index(nodes[0]), truss.node_index(nodes[1]))
     P = truss.positions
-    axis = grasp_axis(P[index[0]], P[index[1]])
-    start = 0.5 * (P[index[0]] + P[index[1]])
+    a, b = truss.node_index(nodes[0]), truss.node_index(nodes[1])
+    axis = grasp_axis(P[a], P[b])
     mass = carried_mass(spec.controller, WOODEN_CUBE_MASS)
-    grasp = grasp_reference(spec.params["trajectory"], start, axis, mass)
+    grasp = grasp_reference(spec.params["trajectory"], 0.5 * (P[a] + P[b]), axis, mass)
     motion_time = float(spec.params.get("motion_time", grasp.center.duration))
     reference = TrialReference(grasp, motion_time)
-
-    controller, backend = controller_and_twin(
-        spec.controller,
-        truss,
-        the_scene,
-        sim,
-        spec.seed,
-        controller_config(spec.controller),
-        grasp_nodes=nodes,
-    )
-    model, data = backend.plant.model, backend.plant.data
-    stand = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, STAND)
-    cube = backend.plant.index.box_bodies[CUBE]
-    node_bodies = backend.plant.index.node_bodies[list(index)]
     snapshot = (
         spec.seed == SEEDS[0]
         and spec.params["trajectory"] in SNAPSHOT_TRAJECTORIES
         and "motion_time" not in spec.params  # a shortened run is no Fig. 14
     )
-    snap_times = [reference.motion_start + f * motion_time for f in SNAPSHOT_FRACTIONS]
-    states: list[np.ndarray] = []
-    dropped: list[float] = []
-
-    def on_tick(t: float, obs, cmd) -> bool:
-        if t + 1e-9 >= reference.motion_start and model.geom_contype[stand]:
-            model.geom_contype[stand] = model.geom_conaffinity[stand] = 0
-        if snapshot and len(states) < len(snap_times) and t + 1e-9 >= snap_times[len(states)]:
-            from vtt.sim.render import physics_state
-
-            states.append(physics_state(model, data))
-        if t >= reference.motion_start:
-            mid = 0.5 * (data.xpos[node_bodies[0]] + data.xpos[node_bodies[1]])
-            if np.linalg.norm(data.xpos[cube] - mid) > DROP_DISTANCE:
-                dropped.append(t)
-                return True
-        return False
-
-    recording = run(
-        controller,
-        backend,
+    start = reference.motion_start
+    return GraspTrial(
+        the_scene,
+        nodes,
+        spec.controller,
+        controller_config(spec.controller),
         reference,
-        reference.duration + CONTROL_PERIOD,
-        CONTROL_PERIOD,
-        trial_metadata(spec, sim) | {"motion_start": reference.motion_start},
-        on_tick,
+        reference.duration,
+        removals=(RemoveObject(STAND, start),),
+        drop=DropWatch(CUBE, DROP_DISTANCE, start),
+        snapshot_times=tuple(start + f * motion_time for f in SNAPSHOT_FRACTIONS)
+        if snapshot
+        else (),
+        metadata={"motion_start": start},
     )
-    path = recording_path(spec)
-    recording.save(Path(out_dir) / path)
-    if states:
-        np.save(Path(out_dir) / snapshot_path(spec), np.array(states))
-    signals = recording.signals
+
+
+def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
+    """The trial's metrics (:func:`trial_metrics` over the motion); a dropped cube is not held."""
+    trial = outcome.trial
+    reference = trial.reference
+    assert isinstance(reference, TrialReference)
+    signals = outcome.recording.signals
     t = signals["time"]
     mask = t >= reference.motion_start - 1e-9
-    metrics = trial_metrics(
-        signals, reference.center(t), index, axis, mask, float(the_scene.ground_height or 0.0)
+    ground = float(trial.scene.ground_height or 0.0)
+    values = trial_metrics(
+        signals, reference.center(t), trial.grasp_indices, trial.axis, mask, ground
     )
-    failure = None
-    if dropped:
-        failure = f"dropped: the cube left the grasp at t = {dropped[0]:.1f} s"
-        metrics["held"] = False
-    elif not metrics["held"]:
-        failure = f"cube not held: slipped {metrics['max_slip'] * 100:.1f} cm from the grasp"
-    elif metrics["faults"]:
-        failure = f"module faults: {', '.join(metrics['faults'])}"
-    return TrialResult(spec, metrics, path, failure)
+    if outcome.dropped_at is not None:
+        values["held"] = False
+    return values
 
 
-def snapshot_path(spec: TrialSpec) -> Path:
-    """Where a trial's snapshot physics states go, relative to the output directory."""
-    return (
-        recording_path(spec).with_suffix("").with_name(recording_path(spec).stem + "_snapshots.npy")
-    )
+def outcome_failure(values: dict[str, Any], outcome: GraspOutcome) -> str | None:
+    """Dropped, not held, or a module fault; None for a good trial."""
+    if outcome.dropped_at is not None:
+        return f"dropped: the cube left the grasp at t = {outcome.dropped_at:.1f} s"
+    if not values["held"]:
+        return f"cube not held: slipped {values['max_slip'] * 100:.1f} cm from the grasp"
+    if values["faults"]:
+        return f"module faults: {', '.join(values['faults'])}"
+    return None
+
+
+#: Run one grasp-and-carry trial on a backend from a factory and save its recording.
+run_trial = grasp_trial_runner(grasp_trial, outcome_metrics, outcome_failure)
 
 
 def _mean(values: list[float]) -> float:
@@ -479,10 +441,41 @@ def compare(paper: Mapping[str, Any], plus: Mapping[str, Any]) -> dict[str, Any]
 
 # --- figures and report ------------------------------------------------------------------------
 def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tuple[str, Path]]:
-    """Figs. 12–13 redrawn (xy and oblique circles) and Fig. 14's snapshots."""
-    from vtt.experiments import manipulation_figures
-
-    return manipulation_figures.manipulation_figures(results, summary, Path(out_dir))
+    """Figs. 12–13 redrawn (xy and oblique circles) and Fig. 14's snapshots; paths
+    relative to ``out_dir``."""
+    out_dir = Path(out_dir)
+    out: list[tuple[str, Path]] = []
+    truss = scene().truss
+    nodes = tuple(truss.node_index(n) for n in GRASP_NODES[CONFIGURATION])
+    for trajectory, number in (("xy_circle", 12), ("oblique_circle", 13)):
+        for controller in ("paper", "vtt-plus"):
+            r = plots.first_seed(results, controller, trajectory=trajectory)
+            if r is None or not (out_dir / r.recording).exists():
+                continue
+            rel = Path(plots.FIGURE_DIR) / f"manipulation_{trajectory}_{controller}.png"
+            title = (
+                f"Fig. {number} redrawn: {trajectory.replace('_', ' ')}, controller "
+                f"{controller}, seed {r.spec.seed}"
+            )
+            recording = Recording.load(out_dir / r.recording)
+            plots.tracking_figure(recording, nodes, GRASP_FORCE, title, out_dir / rel)
+            out.append((title, rel))
+    for controller in ("paper", "vtt-plus"):
+        for trajectory in SNAPSHOT_TRAJECTORIES:
+            r = plots.first_seed(results, controller, trajectory=trajectory)
+            if r is None or not (out_dir / snapshot_path(r.spec)).exists():
+                continue
+            captions = [
+                f"Fig. 14 ({'abcdef'[k]}): {trajectory.replace('_', ' ')}, {controller}, "
+                f"{fraction:.0%} of the trajectory"
+                for k, fraction in enumerate(SNAPSHOT_FRACTIONS)
+            ]
+            name = f"manipulation_snapshot_{trajectory}_{controller}"
+            out += plots.snapshot_figures(
+                scene, out_dir / snapshot_path(r.spec), out_dir, name, captions, [STAND]
+            )
+            break
+    return out
 
 
 def _cell(ours: float, paper: float, digits: int) -> str:
@@ -572,3 +565,103 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
     for caption, path in figures:
         parts += ["", f"![{caption}]({Path(path).as_posix()})", "", f"*{caption}*"]
     return "\n".join(parts) + "\n"
+
+
+def _by_controller(summary: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
+    """Controller -> trajectory -> cell (without ``paper_values`` and ``comparison``)."""
+    return {c: summary[c] for c in CONTROLLERS if c in summary}
+
+
+def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:
+    """RMSE averaged over the trajectories [m, N] and the trajectories with the cube held."""
+    cells = list(_by_controller(summary).get(controller, {}).values())
+    out = []
+    for key, header in zip(
+        METRICS, ("grasp x [m]", "grasp y [m]", "grasp z [m]", "grasp F [N]"), strict=True
+    ):
+        values = [c[key] for c in cells if isinstance(c.get(key), (int, float))]
+        digits = 2 if key == "rmse_force" else 4
+        out.append((header, fmt(sum(values) / len(values), digits) if values else "-"))
+    held = [bool(c["held"]) for c in cells]
+    out.append(("cube held", f"{sum(held)}/{len(held)}" if held else "-"))
+    return out
+
+
+def comparison_notes(summary: dict) -> list[str]:
+    """What the columns are, and vtt-plus's aim against paper: half the position and force
+    RMSE, cube held."""
+    legend = ("Grasp (experiment 3): RMSE averaged over the trajectories and the trajectories "
+              "on which the cube stayed held.")  # fmt: skip
+    rows = summary.get("comparison") or {}
+    if not rows:
+        return [legend, ""]
+    halved = [t for t, c in rows.items() if c["halved"]]
+    line = (f"vtt-plus against paper (manipulation): aim met (position and force RMSE halved, "
+            f"cube held) on {len(halved)} of {len(rows)} trajectories.")  # fmt: skip
+    missed = [
+        f"{t} (position x{fmt(c['position_ratio'], 2)}, force x{fmt(c['force_ratio'], 2)})"
+        for t, c in rows.items()
+        if not c["halved"]
+    ]
+    if missed:
+        line += " Missed on: " + ", ".join(missed) + "."
+    return [legend, "", line, ""]
+
+
+def agreement(summary: dict) -> AgreementSection:
+    """The effects the paper reports on Tables 1-2 and each RMSE cell of controller
+    ``paper`` against the paper's, within a factor of 2 or 3."""
+    ours = _by_controller(summary).get("paper")
+    paper = summary.get("paper_values") or {}
+    if not ours:
+        return AgreementSection()
+
+    def value(traj: str, key: str) -> float | None:
+        v = ours.get(traj, {}).get(key)
+        return v if isinstance(v, (int, float)) and math.isfinite(v) else None
+
+    rows = []
+    forces = {t: value(t, "rmse_force") for t in LINES}
+    if all(v is not None for v in forces.values()):
+        largest = max(forces, key=lambda t: forces[t] or 0.0)
+        rows.append(Agreement(
+            "force RMSE largest on the y line (motion along the grasp axis): "
+            "ours y over the larger of x, z",
+            paper["y_line"]["rmse_force"]
+            / max(paper["x_line"]["rmse_force"], paper["z_line"]["rmse_force"]),
+            forces["y_line"] / max(forces["x_line"], forces["z_line"]),  # type: ignore[operator]
+            largest == "y_line",
+        ))  # fmt: skip
+    for traj in ("yz_circle", "xz_circle", "oblique_circle"):
+        z, x, y = (value(traj, k) for k in ("rmse_z", "rmse_x", "rmse_y"))
+        if z is None or x is None or y is None:
+            continue
+        ref = paper[traj]
+        rows.append(Agreement(
+            f"z lags on the {traj.replace('_', ' ')}: rmse_z over the larger of rmse_x, rmse_y",
+            ref["rmse_z"] / max(ref["rmse_x"], ref["rmse_y"]), z / max(x, y), z > max(x, y),
+        ))  # fmt: skip
+    cells = {"within 2x": 0, "within 3x": 0, "outside": 0, "not measured": 0}
+    outside, not_run = [], []
+    for traj, ref in paper.items():
+        cell = ours.get(traj)
+        if cell is None:
+            not_run.append(traj)
+            continue
+        for key in METRICS:
+            v = verdict(ratio(cell.get(key), ref.get(key)))
+            bucket = v if v in cells else "outside"
+            cells[bucket] += 1
+            if bucket == "outside":
+                outside.append(f"{traj} {key}: ours {fmt(cell.get(key), 4)}, paper "
+                               f"{fmt(ref.get(key), 4)} ({v})")  # fmt: skip
+    notes = [
+        f"Tables 1-2, controller `paper`: of {sum(cells.values())} RMSE cells, "
+        f"{cells['within 2x']} within a factor of 2 of the paper's, {cells['within 3x']} "
+        f"within 3, {cells['outside']} outside, {cells['not measured']} not measured"
+        + (f"; trajectories not run: {', '.join(not_run)}." if not_run else "."),
+        "",
+        *[f"- {o}" for o in outside],
+        "",
+    ]
+    return AgreementSection(tuple(rows), tuple(notes))

@@ -27,12 +27,17 @@ import numpy as np
 
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.reference import Reference
+from vtt.control.registry import make_controller
 from vtt.core.recorder import Recording
 from vtt.core.runner import run
+from vtt.experiments import plots
+from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
+    SIM,
+    Agreement,
+    AgreementSection,
     TrialResult,
     TrialSpec,
-    controller_and_twin,
     recording_path,
     scene_options,
     trial_metadata,
@@ -44,6 +49,7 @@ from vtt.experiments.force_response import (
     ramp_hold_duration,
     ramp_hold_metrics,
 )
+from vtt.experiments.markdown import fmt, image_lines, table
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss.library import TARGET_NODES, configuration
@@ -95,15 +101,14 @@ def controller_config(controller: str, node: str, axis: np.ndarray) -> Controlle
 def run_node_force(
     config: str, axis_name: str, target: float, controller: str, sim: SimParams, seed: int,
     hold_time: float = HOLD_TIME, metadata: dict | None = None,
+    make_backend: BackendFactory = SIM,
 ) -> tuple[Recording, dict[str, Any]]:  # fmt: skip
     """One ramp to ``target`` [N] along ``axis_name`` at the target node of ``config``."""
     scene = node_force_scene(config, sim)
     truss = scene.truss
     node = TARGET_NODES[config]
     axis = np.array(AXES[axis_name])
-    ctrl, backend = controller_and_twin(
-        controller, truss, scene, sim, seed, controller_config(controller, node, axis)
-    )
+    ctrl = make_controller(controller, truss, controller_config(controller, node, axis))
     start = truss.positions[truss.node_index(node)].copy()
 
     def reference(t: float) -> Reference:
@@ -111,7 +116,8 @@ def run_node_force(
         return Reference({node: start}, {node: force * axis}, {node: np.zeros(3)})
 
     duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
-    recording = run(ctrl, backend, reference, duration, CONTROL_PERIOD, metadata)
+    with make_backend(scene, sim, seed) as backend:
+        recording = run(ctrl, backend, reference, duration, CONTROL_PERIOD, metadata)
     t = recording["time"]
     along = recording[f"load_cell_{CELL}"] @ axis
     window = (t >= SETTLE_TIME - TARE_WINDOW) & (t < SETTLE_TIME)
@@ -156,11 +162,13 @@ def simulated_seconds(spec: TrialSpec) -> float:
     return ramp_hold_duration(float(p["target"]), RAMP_RATE, SETTLE_TIME, float(p["hold_time"]))
 
 
-def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
+def run_trial(
+    spec: TrialSpec, sim: SimParams, out_dir: Path, make_backend: BackendFactory = SIM
+) -> TrialResult:
     p = spec.params
     recording, metrics = run_node_force(
         p["config"], p["axis"], float(p["target"]), spec.controller, sim, spec.seed,
-        float(p.get("hold_time", HOLD_TIME)), trial_metadata(spec, sim),
+        float(p.get("hold_time", HOLD_TIME)), trial_metadata(spec, sim), make_backend,
     )  # fmt: skip
     path = recording_path(spec)
     recording.save(Path(out_dir) / path)
@@ -242,8 +250,6 @@ def _agreement(per_config: dict, controller: str | None) -> list[dict[str, Any]]
 
 def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tuple[str, Path]]:
     """Fig. 11 redrawn: one panel per truss and axis, for the checked controller."""
-    from vtt.experiments.report import force_response_figure
-
     out_dir = Path(out_dir)
     controller = summary.get("checked_controller")
     out = []
@@ -263,15 +269,13 @@ def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tu
             name = f"fig11_{config}_{axis}"
             title = f"Fig. 11: {config}, {axis} force at {TARGET_NODES[config]} ({controller})"
             ylabel = f"{axis} force at the load cell [N]"
-            path = force_response_figure(out_dir, name, curves, ylabel, title)
+            path = plots.force_response_figure(out_dir, name, curves, ylabel, title)
             out.append((f"Fig. 11: {config}, {axis} direction (dashed: set point)", path))
     return out
 
 
 def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
     """Experiment 2's Markdown: hold error and overshoot per truss, axis, target, controller."""
-    from vtt.experiments.report import fmt, image_lines, table
-
     rows = []
     for controller, per_config in summary["controllers"].items():
         for config in CONFIGURATIONS:
@@ -318,3 +322,22 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
                      f"%, worst {fmt(o.get('hold_error_pct_max'), 2)} % (paper: within ~5 %); "
                      f"mean overshoot {fmt(o.get('overshoot_pct_mean'), 1)} %.")  # fmt: skip
     return "\n".join([*lines, "", *image_lines(figures)])
+
+
+def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:
+    """Mean hold error and overshoot over every target, axis and truss [%]."""
+    overall = summary["controllers"].get(controller, {}).get("overall", {})
+    return [
+        ("node hold error %", fmt(overall.get("hold_error_pct_mean"), 2)),
+        ("node overshoot %", fmt(overall.get("overshoot_pct_mean"), 1)),
+    ]
+
+
+def comparison_notes(summary: dict) -> list[str]:
+    return ["Node force (experiment 2): mean hold error and overshoot over every target, axis "
+            "and truss.", ""]  # fmt: skip
+
+
+def agreement(summary: dict) -> AgreementSection:
+    """The paper's claims on Fig. 11 (the summary's ``agreement`` rows)."""
+    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))

@@ -68,16 +68,25 @@ from vtt.control.sequences import (
     octahedron_transfer,
 )
 from vtt.control.trajectories import minimum_jerk_profile
-from vtt.core.runner import run
+from vtt.core.recorder import Recording
+from vtt.experiments import plots
 from vtt.experiments.common import (
+    Agreement,
+    AgreementSection,
     TrialResult,
     TrialSpec,
-    controller_and_twin,
-    recording_path,
     scene_options,
-    trial_metadata,
+    snapshot_path,
 )
-from vtt.experiments.manipulation import carried_mass, grasp_controller_config
+from vtt.experiments.grasp_trial import (
+    GraspOutcome,
+    GraspTrial,
+    carried_mass,
+    grasp_controller_config,
+    grasp_trial_runner,
+    rmse,
+)
+from vtt.experiments.markdown import fmt, ratio, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, PAD_FRICTION, STACKING_BOX_MASS, Box, Scene
 from vtt.truss.library import GRASP_NODES, configuration
@@ -295,10 +304,6 @@ def planned_outcome(seq: TaskSequence | None = None) -> dict[str, Any]:
 
 
 # --- metrics ---------------------------------------------------------------------------------
-def _rmse(values: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(values)))) if values.size else math.nan
-
-
 def measured_grasp_force(
     truss: Truss, signals: Mapping[str, np.ndarray], index: tuple[int, int], axis: np.ndarray
 ) -> np.ndarray:
@@ -351,7 +356,7 @@ def trial_metrics(
     out["slipped"] = slipped
     out["duration_s"] = float(seq.duration)
     out["run_time_s"] = float(t[-1] - t[0] + CONTROL_PERIOD)
-    out["rmse_force"] = _rmse(np.asarray(force_errors))
+    out["rmse_force"] = float(rmse(force_errors))
     out["max_slip"] = max(slips) if slips else math.nan
     out["final_positions"] = {box: [float(v) for v in p] for box, p in final.items()}
     out["phases"] = [
@@ -392,71 +397,60 @@ def simulated_seconds(spec: TrialSpec) -> float:
     return float(sequence(bool(spec.params.get("quick", False))).duration)
 
 
-def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
-    """Run the transfer in the digital twin and save its recording."""
+def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
+    """The transfer ``spec`` as a :class:`GraspTrial` (Fig. 15's snapshots unless quick)."""
     the_scene = scene(sim)
     truss = the_scene.truss
     nodes = GRASP_NODES[CONFIGURATION]
-    index = tuple(truss.node_index(n) for n in nodes)
-    axis = grasp_axis(truss.positions[index[0]], truss.positions[index[1]])
-    seq = sequence(bool(spec.params.get("quick", False)))
+    a, b = truss.node_index(nodes[0]), truss.node_index(nodes[1])
+    axis = grasp_axis(truss.positions[a], truss.positions[b])
+    quick = bool(spec.params.get("quick", False))
+    seq = sequence(quick)
     reference = TransferReference(seq, axis, carried_mass(spec.controller, STACKING_BOX_MASS))
-    controller, backend = controller_and_twin(
-        spec.controller,
-        truss,
+    return GraspTrial(
         the_scene,
-        sim,
-        spec.seed,
+        nodes,
+        spec.controller,
         controller_config(spec.controller),
-        grasp_nodes=nodes,
-    )
-    model, data = backend.plant.model, backend.plant.data
-    snap_times = [f * seq.duration for f in SNAPSHOT_FRACTIONS]
-    states: list[np.ndarray] = []
-
-    def on_tick(t: float, obs, cmd) -> bool:
-        if len(states) < len(snap_times) and t + 1e-9 >= snap_times[len(states)]:
-            from vtt.sim.render import physics_state
-
-            states.append(physics_state(model, data))
-        return False
-
-    recording = run(
-        controller,
-        backend,
         reference,
-        seq.duration + CONTROL_PERIOD,
-        CONTROL_PERIOD,
-        trial_metadata(spec, sim),
-        on_tick,
+        seq.duration,
+        snapshot_times=() if quick else tuple(f * seq.duration for f in SNAPSHOT_FRACTIONS),
     )
-    path = recording_path(spec)
-    recording.save(Path(out_dir) / path)
-    if not spec.params.get("quick"):  # the first lift alone is no Fig. 15
-        np.save(Path(out_dir) / snapshot_path(spec), np.array(states))
-    metrics = trial_metrics(recording.signals, seq, truss, index, axis)
-    failure = None
-    if spec.params.get("quick"):
-        metrics["success"] = bool(not metrics["dropped"])
-    if metrics["dropped"]:
-        failure = f"dropped {', '.join(metrics['dropped'])} during a carry"
-    elif not metrics["success"]:
-        wrong = [b for b, ok in metrics["placed"].items() if not ok]
-        failure = f"not stacked: {', '.join(wrong)} not where the sequence puts it"
-    elif metrics["faults"]:
-        failure = f"module faults: {', '.join(metrics['faults'])}"
-    elif metrics["slipped"]:
-        failure = (
-            f"stacked, but {', '.join(metrics['slipped'])} slipped "
-            f"{metrics['max_slip'] * 100:.1f} cm in the grasp during a carry"
+
+
+def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
+    """The transfer's metrics (:func:`trial_metrics`); quick: success is not dropping."""
+    trial = outcome.trial
+    reference = trial.reference
+    assert isinstance(reference, TransferReference)
+    signals = outcome.recording.signals
+    values = trial_metrics(
+        signals, reference.sequence, trial.scene.truss, trial.grasp_indices, reference.axis
+    )
+    if outcome.spec.params.get("quick"):  # the first lift only: nothing to stack
+        values["success"] = bool(not values["dropped"])
+    return values
+
+
+def outcome_failure(values: dict[str, Any], outcome: GraspOutcome) -> str | None:
+    """A box dropped, not stacked, a module fault or a slip; None for a clean transfer."""
+    if values["dropped"]:
+        return f"dropped {', '.join(values['dropped'])} during a carry"
+    if not values["success"]:
+        wrong = [b for b, ok in values["placed"].items() if not ok]
+        return f"not stacked: {', '.join(wrong)} not where the sequence puts it"
+    if values["faults"]:
+        return f"module faults: {', '.join(values['faults'])}"
+    if values["slipped"]:
+        return (
+            f"stacked, but {', '.join(values['slipped'])} slipped "
+            f"{values['max_slip'] * 100:.1f} cm in the grasp during a carry"
         )
-    return TrialResult(spec, metrics, path, failure)
+    return None
 
 
-def snapshot_path(spec: TrialSpec) -> Path:
-    """Where a trial's snapshot physics states go, relative to the output directory."""
-    path = recording_path(spec)
-    return path.with_name(path.stem + "_snapshots.npy")
+#: Run the transfer on a backend from a factory and save its recording.
+run_trial = grasp_trial_runner(grasp_trial, outcome_metrics, outcome_failure)
 
 
 def summarize(results: list[TrialResult]) -> dict:
@@ -487,10 +481,37 @@ def summarize(results: list[TrialResult]) -> dict:
 
 
 def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tuple[str, Path]]:
-    """Fig. 15's snapshots, box heights and grasp force against time."""
-    from vtt.experiments import manipulation_figures
-
-    return manipulation_figures.octahedron_figures(results, summary, Path(out_dir))
+    """Box heights and grasp force against time per controller, and Fig. 15's snapshots
+    (of the first controller that kept them); paths relative to ``out_dir``."""
+    out_dir = Path(out_dir)
+    out: list[tuple[str, Path]] = []
+    truss = scene().truss
+    nodes = (truss.node_index(GRASP_NODES[CONFIGURATION][0]),
+             truss.node_index(GRASP_NODES[CONFIGURATION][1]))  # fmt: skip
+    axis = grasp_axis(truss.positions[nodes[0]], truss.positions[nodes[1]])
+    snapshots_done = False
+    for r in sorted(results, key=lambda r: CONTROLLERS.index(r.spec.controller)):
+        if r.recording is None or not (out_dir / r.recording).exists():
+            continue
+        rel = Path(plots.FIGURE_DIR) / f"octahedron_{r.spec.controller}.png"
+        title = f"Experiment 4: box heights and grasp force, controller {r.spec.controller}"
+        recording = Recording.load(out_dir / r.recording)
+        force = measured_grasp_force(truss, recording.signals, nodes, axis)
+        plots.transfer_figure(
+            recording, BOXES, nodes, force, OCTAHEDRON_GRASP_FORCE, title, out_dir / rel
+        )
+        out.append((title, rel))
+        states_file = out_dir / snapshot_path(r.spec)
+        if snapshots_done or not states_file.exists():
+            continue
+        captions = [
+            f"Fig. 15 ({'abcdef'[k]}): {r.spec.controller}, {fraction:.0%} of the sequence"
+            for k, fraction in enumerate(SNAPSHOT_FRACTIONS)
+        ]
+        name = f"octahedron_snapshot_{r.spec.controller}"
+        out += plots.snapshot_figures(scene, states_file, out_dir, name, captions)
+        snapshots_done = True
+    return out
 
 
 def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
@@ -521,3 +542,33 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
     for caption, path in figures:
         parts += ["", f"![{caption}]({Path(path).as_posix()})", "", f"*{caption}*"]
     return "\n".join(parts) + "\n"
+
+
+def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:
+    """Transfer success and the sequence's time [s]."""
+    cell = summary.get(controller)
+    return [
+        ("octahedron ok", fmt(cell["success"]) if cell else "-"),
+        ("octahedron time [s]", fmt(cell["duration_s"], 1) if cell else "-"),
+    ]
+
+
+def comparison_notes(summary: dict) -> list[str]:
+    return ["Octahedron (experiment 4): transfer success and the sequence's time.", ""]
+
+
+def agreement(summary: dict) -> AgreementSection:
+    """The transfer succeeded in the paper (both boxes stacked), in about 4 min 50 s."""
+    cell = summary.get("paper")
+    if cell is None:
+        return AgreementSection()
+    rows = [Agreement("both boxes end stacked on the target pile, none dropped (controller "
+                      "paper)", "yes", fmt(cell["success"]), bool(cell["success"]))]  # fmt: skip
+    r = ratio(cell["duration_s"], cell["paper_duration_s"])
+    if cell["quick"]:
+        claim = "time taken [s] (the sequence is shortened in --quick: not compared)"
+        rows.append(Agreement(claim, cell["paper_duration_s"], cell["duration_s"], None))
+    elif r is not None:
+        rows.append(Agreement(f"time taken [s] ({verdict(r)})", cell["paper_duration_s"],
+                              cell["duration_s"], verdict(r).startswith("within")))  # fmt: skip
+    return AgreementSection(tuple(rows))

@@ -34,6 +34,7 @@ from vtt.sim.actuator import SpiralZipperParams, extension_rate
 from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.mjcf import SceneIndex, build_model, reset
 from vtt.sim.scene import Scene
+from vtt.sim.scene_control import TwinSceneControl
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
 from vtt.sim.stability import DivergenceMonitor, check_timestep
 from vttmod.member_loop import DEAD_ZONE_PWM, LOOP_PERIOD_S
@@ -115,6 +116,7 @@ class TrussPlant:
         self.counters = ToothCounter(params.tooth_counter, self.start_lengths, counter_rng)
         self._pwm = np.zeros(m)
         self._base_frictionloss = self.model.tendon_frictionloss[self.index.member_tendons].copy()
+        self.scene_control = TwinSceneControl(scene, self.model, self.data, self.index)
         self._time = 0.0
         self._sense()
 
@@ -396,6 +398,10 @@ class SimBackend(Backend):
 
     def record(self) -> dict[str, Any]:
         return self.plant.record()
+
+    @property
+    def scene(self) -> TwinSceneControl:
+        return self.plant.scene_control
 
     def record_columns(self) -> tuple[Column, ...]:
         return self.plant.record_columns()

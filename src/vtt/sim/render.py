@@ -12,14 +12,15 @@ to :meth:`TrussRenderer.write_video`.
 from __future__ import annotations
 
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
 from vtt.errors import SimulationError, require
-from vtt.sim.mjcf import SceneIndex
+from vtt.sim.mjcf import SceneIndex, build_model
+from vtt.sim.scene import Scene
 
 #: Member force drawn fully red (compression) or blue (tension) [N]. A tenth of the
 #: 250 N compression limit, about the paper's grasp and node-force set points.
@@ -189,3 +190,32 @@ class TrussRenderer:
         if count == 0:
             raise SimulationError("no states to render: the recorded run is empty")
         return path
+
+
+def render_states(
+    scene: Scene,
+    states: Sequence[np.ndarray],
+    stem: Path,
+    hidden: Sequence[str] = (),
+    size: tuple[int, int] = (480, 360),
+) -> list[Path]:
+    """PNGs ``<stem>_<k>.png`` of the physics states ``states`` of ``scene`` (recorded by
+    :func:`physics_state`, or a backend's ``scene.snapshot()``), framed on the first;
+    ``hidden``: objects drawn invisible (a stand taken away); ``size`` in [px]."""
+    model = build_model(scene)
+    for name in hidden:
+        gid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, name)
+        if gid >= 0:
+            model.geom_rgba[gid, 3] = 0.0
+    index = SceneIndex.of(model, scene)
+    data = mujoco.MjData(model)
+    paths = []
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    with TrussRenderer(model, index, *size) as renderer:
+        for k, state in enumerate(states):
+            mujoco.mj_setState(model, data, np.asarray(state, float), _STATE)
+            mujoco.mj_forward(model, data)
+            if k == 0:
+                renderer.frame(data)
+            paths.append(renderer.save_png(data, stem.with_name(f"{stem.name}_{k}.png")))
+    return paths
