@@ -15,7 +15,8 @@ from the recorder's columns of the same tick:
   ``status``, when they change and at least once a second;
 - ``/vtt/markers`` (``visualization_msgs/msg/MarkerArray``): members coloured by force,
   nodes and their labels, ten times a second;
-- ``/vtt/signals/<column>`` (``std_msgs/msg/Float64MultiArray``): every column, exactly.
+- ``/vtt/signals/<column>`` (``std_msgs/msg/Float64MultiArray``, ``std_msgs/msg/String``
+  for a text column): every declared column, exactly.
 
 The ``/vtt/signals`` topics hold every column of the recorder, losslessly (its
 dtype and shape in the channel's metadata), so that :func:`read_log` gives back
@@ -28,8 +29,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping
-from dataclasses import asdict, dataclass, field
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from types import TracebackType
 from typing import Any, BinaryIO
@@ -38,19 +39,24 @@ import numpy as np
 
 from vtt.core import cdr
 from vtt.core.mcapio import CHUNK_SECONDS, McapWriter, read_records
+from vtt.core.recorder import Column, Recording
 from vtt.core.ros2msg import schema_text
 from vtt.errors import LogFileError
+from vtt.truss.model import Truss
 from vttmod.modes import MODE_NAMES, STATUS_FAULTS, status_names
 
 #: Name of the MCAP metadata records the log carries.
 LAYOUT_RECORD = "vtt.layout"
 RUN_RECORD = "vtt.run"
 RESULT_RECORD = "vtt.result"
+COLUMNS_RECORD = "vtt.columns"
 #: Prefix of the lossless per-column topics.
 SIGNAL_PREFIX = "/vtt/signals/"
 #: Period of the marker and (at the least) diagnostics messages [s]: what a viewer needs.
 MARKER_PERIOD = 0.1
 DIAGNOSTICS_PERIOD = 1.0
+#: ``visualization_msgs/msg/Marker`` types the log uses.
+LINE_LIST, SPHERE_LIST, TEXT_VIEW_FACING = 5, 7, 9
 #: Integers up to this size are exact in the float64 of a Float64MultiArray.
 _EXACT_INT = 2**53
 
@@ -77,8 +83,8 @@ class LogLayout:
     frame: str = "world"
 
     @classmethod
-    def of_truss(cls, truss: Any, controlled_nodes: Iterable[str] = ()) -> LogLayout:
-        """The layout of a :class:`vtt.truss.Truss`; colours saturate at its largest force limit."""
+    def of_truss(cls, truss: Truss, controlled_nodes: Iterable[str] = ()) -> LogLayout:
+        """The layout of ``truss``; colours saturate at its largest force limit."""
         limits = np.abs(np.asarray(truss.force_limits, dtype=float))
         finite = limits[np.isfinite(limits)]
         return cls(
@@ -126,7 +132,10 @@ def _jsonable(value: Any) -> Any:
 
 
 def _json(mapping: Mapping[str, Any] | None) -> dict[str, str]:
-    return {"json": json.dumps(dict(mapping or {}), default=_jsonable)}
+    try:
+        return {"json": json.dumps(dict(mapping or {}), default=_jsonable, allow_nan=True)}
+    except (TypeError, ValueError) as exc:
+        raise LogFileError(f"the run's metadata cannot go into the log: {exc}") from exc
 
 
 def _stamp(t: float) -> dict[str, int]:
@@ -141,36 +150,38 @@ def _xyz(v: Iterable[float]) -> dict[str, float]:
 
 @dataclass
 class _SignalChannel:
+    """A column's topic: its channel, and the encoder of one tick's value."""
+
     channel: int
-    dtype: np.dtype
-    shape: tuple[int, ...]
-    layout: dict[str, Any] = field(default_factory=dict)
+    column: Column
+    encode: Callable[[Any], bytes]
+
+
+def _string_encoder(value: Any) -> bytes:
+    return cdr.encode("std_msgs/msg/String", {"data": str(value)})
 
 
 class RunLog:
-    """Stream a run into an MCAP log, one :meth:`tick` per control tick.
+    """Stream a run into an MCAP log: a :class:`~vtt.core.recorder.RowSink` of the runner.
+
+    :meth:`open` (the columns, declared before the first tick, and the run's
+    metadata) writes the header, the metadata records and a channel per column;
+    :meth:`write` logs one tick's row; :meth:`close` finishes the file. Pass it to
+    :func:`vtt.core.runner.run` in ``sinks``, or drive it by hand.
 
     Args:
         path: The ``.mcap`` file to write (replaced if it exists).
         layout: Names and shape of the robot.
-        metadata: The run's description (JSON-serialisable), written at once.
         chunk_seconds: Longest span of data a chunk holds, the most a kill loses [s].
     """
 
     def __init__(
-        self,
-        path: str | Path,
-        layout: LogLayout,
-        metadata: Mapping[str, Any] | None = None,
-        chunk_seconds: float = CHUNK_SECONDS,
+        self, path: str | Path, layout: LogLayout, chunk_seconds: float = CHUNK_SECONDS
     ) -> None:
         self.path = Path(path)
         self.layout = layout
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream: BinaryIO = self.path.open("wb")
-        self._writer = McapWriter(self._stream, chunk_seconds=chunk_seconds)
-        self._writer.add_metadata(LAYOUT_RECORD, _json(asdict(layout)))
-        self._writer.add_metadata(RUN_RECORD, _json(metadata))
+        self._chunk_seconds = chunk_seconds
+        self._stream: BinaryIO | None = None
         self._channels: dict[str, int] = {}
         self._signals: dict[str, _SignalChannel] = {}
         self._previous: tuple[float, np.ndarray] | None = None
@@ -180,33 +191,55 @@ class RunLog:
         self.ticks = 0
         self.closed = False
 
-    # --- writing ---------------------------------------------------------------------------
-    def _channel(self, topic: str, type_name: str) -> int:
-        if topic not in self._channels:
-            schema = self._writer.add_schema(type_name, "ros2msg", schema_text(type_name).encode())
-            self._channels[topic] = self._writer.add_channel(topic, schema, "cdr")
-        return self._channels[topic]
-
-    def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
-        """Write one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
-        if not t >= 0:
-            raise LogFileError(f"{self.path}: message time must be >= 0 s, got {t}")
-        self._writer.write(
-            self._channel(topic, type_name), round(t * 1e9), cdr.encode(type_name, message)
+    # --- the sink --------------------------------------------------------------------------
+    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
+        """Start the file: the layout, the run's metadata, the columns and their channels."""
+        if self._stream is not None:
+            raise LogFileError(f"{self.path}: the log is already open")
+        names = [c.name for c in columns]
+        if "time" not in names:
+            raise LogFileError(f"{self.path}: the columns need 'time'; got {names}")
+        for column in columns:
+            if column.dtype == "str" and column.shape != ():
+                raise LogFileError(
+                    f"{self.path}: column '{column.name}': a text column must be a scalar per "
+                    f"tick, got shape {column.shape}"
+                )
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream = self.path.open("wb")
+        self._writer = McapWriter(self._stream, chunk_seconds=self._chunk_seconds)
+        self._writer.add_metadata(LAYOUT_RECORD, _json(asdict(self.layout)))
+        self._writer.add_metadata(RUN_RECORD, _json(metadata))
+        self._writer.add_metadata(
+            COLUMNS_RECORD, _json({"columns": [c.to_json() for c in columns]})
         )
+        for column in columns:
+            self._signals[column.name] = self._signal_channel(column)
 
-    def tick(self, row: Mapping[str, Any]) -> None:
-        """Log one control tick: ``row`` maps each recorder column to its value, with ``time``."""
-        if "time" not in row:
-            raise LogFileError(f"{self.path}: a tick needs its 'time' column")
+    def write(self, row: Mapping[str, Any]) -> None:
+        """Log one control tick: ``row`` has a value for every declared column."""
+        if self._stream is None or self.closed:
+            raise LogFileError(f"{self.path}: write() before open() or after close()")
+        if row.keys() != self._signals.keys():
+            missing = sorted(self._signals.keys() - row.keys())
+            extra = sorted(row.keys() - self._signals.keys())
+            raise LogFileError(
+                f"{self.path}: tick {self.ticks}: missing columns {missing}, "
+                f"undeclared columns {extra}"
+            )
         t = float(row["time"])
-        for name, value in row.items():
-            self._signal(name, t, value)
+        if not t >= 0:
+            raise LogFileError(f"{self.path}: tick {self.ticks}: time must be >= 0 s, got {t}")
+        log_time = round(t * 1e9)
+        for name, signal in self._signals.items():
+            self._writer.write(signal.channel, log_time, signal.encode(row[name]))
         header = {"stamp": _stamp(t), "frame_id": self.layout.frame}
         if "length" in row and "force" in row:
             self._member_states(t, header, row)
-        if "node_positions" in row:
-            self._tf(t, np.asarray(row["node_positions"], dtype=float))
+        positions = np.asarray(row.get("node_positions", ()), dtype=float)
+        placed = positions.size > 0 and bool(np.isfinite(positions).all())
+        if placed:  # tf2 refuses a NaN transform: a tick without a pose has none
+            self._tf(t, positions)
         for column, suffix, type_name in (
             ("F_meas", "wrench", "geometry_msgs/msg/WrenchStamped"),
             ("F_cmd", "force_command", "geometry_msgs/msg/Vector3Stamped"),
@@ -217,18 +250,15 @@ class RunLog:
                 self._node_vectors(t, header, column, suffix, type_name, row[column])
         if "mode" in row and "status" in row:
             self._diagnostics(t, header, row)
-        if (
-            "node_positions" in row
-            and "force" in row
-            and t - self._last_markers >= MARKER_PERIOD - 1e-9
-        ):
-            self._markers(t, header, np.asarray(row["node_positions"], float), row["force"])
+        if placed and "force" in row and t - self._last_markers >= MARKER_PERIOD - 1e-9:
+            self._markers(t, header, positions, row["force"])
             self._last_markers = t
         self.ticks += 1
 
     def close(self, result: Mapping[str, Any] | None = None) -> None:
         """Finish the file (summary, index, footer), with the run's ``result`` metadata."""
-        if self.closed:
+        if self.closed or self._stream is None:
+            self.closed = True
             return
         self.closed = True
         try:
@@ -247,40 +277,53 @@ class RunLog:
         self.close()
 
     # --- topics ----------------------------------------------------------------------------
-    def _signal(self, name: str, t: float, value: Any) -> None:
-        array = np.asarray(value)
-        if array.dtype.kind not in "biuf":
-            raise LogFileError(f"{self.path}: column {name!r} is not numeric ({array.dtype})")
-        if array.dtype.kind in "iu" and array.size and np.abs(array).max() >= _EXACT_INT:
-            raise LogFileError(f"{self.path}: column {name!r} holds integers beyond 2**53")
-        signal = self._signals.get(name)
-        if signal is None:
-            dims = [
-                {"label": f"axis{i}", "size": size, "stride": int(np.prod(array.shape[i:]))}
-                for i, size in enumerate(array.shape)
-            ]
-            topic = SIGNAL_PREFIX + name
-            schema = self._writer.add_schema(
-                "std_msgs/msg/Float64MultiArray",
-                "ros2msg",
-                schema_text("std_msgs/msg/Float64MultiArray").encode(),
-            )
-            metadata = {"column": name, "dtype": array.dtype.str, "shape": json.dumps(array.shape)}
-            channel = self._writer.add_channel(topic, schema, "cdr", metadata)
-            signal = _SignalChannel(
-                channel, array.dtype, array.shape, {"dim": dims, "data_offset": 0}
-            )
-            self._signals[name] = signal
-        elif array.shape != signal.shape:
-            raise LogFileError(
-                f"{self.path}: column {name!r} changed shape from {signal.shape} to {array.shape}"
-            )
-        message = {"layout": signal.layout, "data": array.astype(np.float64).ravel()}
+    def _channel(
+        self, topic: str, type_name: str, metadata: Mapping[str, str] | None = None
+    ) -> int:
+        if topic not in self._channels:
+            schema = self._writer.add_schema(type_name, "ros2msg", schema_text(type_name).encode())
+            self._channels[topic] = self._writer.add_channel(topic, schema, "cdr", metadata)
+        return self._channels[topic]
+
+    def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
+        """Write one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
         self._writer.write(
-            signal.channel,
-            round(t * 1e9),
-            cdr.encode("std_msgs/msg/Float64MultiArray", message),
+            self._channel(topic, type_name), round(t * 1e9), cdr.encode(type_name, message)
         )
+
+    def _signal_channel(self, column: Column) -> _SignalChannel:
+        metadata = {
+            "column": column.name,
+            "dtype": column.dtype,
+            "shape": json.dumps(list(column.shape)),
+            "unit": column.unit,
+            "description": column.description,
+        }
+        topic = SIGNAL_PREFIX + column.name
+        if column.dtype == "str":
+            channel = self._channel(topic, "std_msgs/msg/String", metadata)
+            return _SignalChannel(channel, column, _string_encoder)
+        channel = self._channel(topic, "std_msgs/msg/Float64MultiArray", metadata)
+        dims = [
+            {"label": f"axis{i}", "size": size, "stride": int(np.prod(column.shape[i:]))}
+            for i, size in enumerate(column.shape)
+        ]
+        fast = cdr.tail_sequence_encoder(
+            "std_msgs/msg/Float64MultiArray", {"layout": {"dim": dims, "data_offset": 0}}
+        )
+        path, name, shape, exact = self.path, column.name, column.shape, column.dtype == "int64"
+
+        def encode_numbers(value: Any) -> bytes:
+            array = np.asarray(value, dtype=np.float64)
+            if array.shape != shape:
+                raise LogFileError(
+                    f"{path}: column '{name}' expects shape {shape}, got {array.shape}"
+                )
+            if exact and array.size and np.abs(array).max() >= _EXACT_INT:
+                raise LogFileError(f"{path}: column '{name}' holds integers beyond 2**53")
+            return fast(array)
+
+        return _SignalChannel(channel, column, encode_numbers)
 
     def _member_states(self, t: float, header: dict[str, Any], row: Mapping[str, Any]) -> None:
         length = np.asarray(row["length"], dtype=float)
@@ -375,46 +418,41 @@ class RunLog:
             for end in (a, b):
                 points.append(_xyz(positions[end]))
                 colours.append({"r": r, "g": g, "b": bl, "a": alpha})
-        members = {
-            "header": header,
-            "ns": "members",
-            "id": 0,
-            "type": 5,  # LINE_LIST
-            "pose": {},
-            "scale": {"x": 0.02, "y": 0.0, "z": 0.0},
-            "color": {"r": 1.0, "g": 1.0, "b": 1.0, "a": 1.0},
-            "points": points,
-            "colors": colours,
-        }
-        nodes = {
-            "header": header,
-            "ns": "nodes",
-            "id": 0,
-            "type": 7,  # SPHERE_LIST
-            "pose": {},
-            "scale": {"x": 0.05, "y": 0.05, "z": 0.05},
-            "color": {"r": 0.2, "g": 0.2, "b": 0.2, "a": 1.0},
-            "points": [_xyz(p) for p in positions],
-        }
-        labels = [
-            {
-                "header": header,
-                "ns": "labels",
-                "id": k,
-                "type": 9,  # TEXT_VIEW_FACING
-                "pose": {"position": _xyz(positions[k] + (0.0, 0.0, 0.06))},
-                "scale": {"z": 0.05},
-                "color": {"r": 0.1, "g": 0.1, "b": 0.1, "a": 1.0},
-                "text": node,
-            }
-            for k, node in enumerate(self.layout.nodes)
-        ]
+        members = _marker(header, "members", 0, LINE_LIST, (0.02, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0))
+        members.update(points=points, colors=colours)
+        nodes = _marker(header, "nodes", 0, SPHERE_LIST, (0.05, 0.05, 0.05), (0.2, 0.2, 0.2, 1.0))
+        nodes["points"] = [_xyz(p) for p in positions]
+        labels = []
+        for k, node in enumerate(self.layout.nodes):
+            label = _marker(header, "labels", k, TEXT_VIEW_FACING, (0, 0, 0.05), (0.1, 0.1, 0.1, 1))
+            label.update(pose={"position": _xyz(positions[k] + (0.0, 0.0, 0.06))}, text=node)
+            labels.append(label)
         self.publish(
             "/vtt/markers",
             "visualization_msgs/msg/MarkerArray",
             t,
             {"markers": [members, nodes, *labels]},
         )
+
+
+def _marker(
+    header: dict[str, Any],
+    ns: str,
+    marker_id: int,
+    kind: int,
+    scale: tuple[float, float, float],
+    rgba: tuple[float, float, float, float],
+) -> dict[str, Any]:
+    """A ``visualization_msgs/msg/Marker`` of type ``kind`` in the log's frame."""
+    r, g, b, a = rgba
+    return {
+        "header": header,
+        "ns": ns,
+        "id": marker_id,
+        "type": kind,
+        "scale": {"x": scale[0], "y": scale[1], "z": scale[2]},
+        "color": {"r": r, "g": g, "b": b, "a": a},
+    }
 
 
 # --- reading ------------------------------------------------------------------------------
@@ -424,58 +462,85 @@ class LogData:
 
     Attributes:
         layout: The robot's names and shape.
-        signals: Every column seen at every tick, ``time`` first axis, in its recorded dtype.
+        columns: The declared columns, in their order.
+        signals: Every column, ``time`` as first axis, in its declared dtype.
         metadata: The run's metadata, with its result's when the run finished.
         complete: False for a log cut short (read up to its last complete chunk).
     """
 
     layout: LogLayout
+    columns: tuple[Column, ...]
     signals: dict[str, np.ndarray]
     metadata: dict[str, Any]
     complete: bool
 
+    def recording(self) -> Recording:
+        """The run's :class:`~vtt.core.recorder.Recording`, as the recorder gave it."""
+        return Recording(self.layout.members, dict(self.signals), dict(self.metadata), self.columns)
+
+
+def _loaded(contents_metadata: Mapping[str, Mapping[str, str]], name: str) -> Any:
+    return json.loads(contents_metadata.get(name, {}).get("json", "{}"))
+
 
 def read_log(path: str | Path) -> LogData:
-    """Read a log written by :class:`RunLog` (finished or cut short) back into its columns."""
+    """Read a log written by :class:`RunLog` (finished or cut short) back into its columns.
+
+    A log cut short keeps the ticks whose every column reached the file.
+    """
     contents = read_records(path)
-    if LAYOUT_RECORD not in contents.metadata:
+    if LAYOUT_RECORD not in contents.metadata or COLUMNS_RECORD not in contents.metadata:
         raise LogFileError(f"{path}: not a VTT run log (no {LAYOUT_RECORD!r} metadata record)")
     layout = LogLayout.from_json(contents.metadata[LAYOUT_RECORD]["json"])
-    metadata = json.loads(contents.metadata.get(RUN_RECORD, {}).get("json", "{}"))
-    metadata.update(json.loads(contents.metadata.get(RESULT_RECORD, {}).get("json", "{}")))
-    columns = {c.id: c for c in contents.channels.values() if c.topic.startswith(SIGNAL_PREFIX)}
-    rows: dict[int, list[np.ndarray]] = {cid: [] for cid in columns}
+    columns = tuple(
+        Column.from_json(c) for c in _loaded(contents.metadata, COLUMNS_RECORD)["columns"]
+    )
+    metadata = _loaded(contents.metadata, RUN_RECORD)
+    metadata.update(_loaded(contents.metadata, RESULT_RECORD))
+    channel_of = {
+        c.metadata.get("column"): c.id
+        for c in contents.channels.values()
+        if c.topic.startswith(SIGNAL_PREFIX)
+    }
+    missing = [c.name for c in columns if c.name not in channel_of]
+    if missing:
+        raise LogFileError(f"{path}: no topic for the columns {missing}")
+    rows: dict[int, list[Any]] = {channel_of[c.name]: [] for c in columns}
     for message in contents.messages:
-        if message.channel_id in rows:
-            data = cdr.decode("std_msgs/msg/Float64MultiArray", message.data)["data"]
-            rows[message.channel_id].append(data)
-    by_name = {c.metadata["column"]: c for c in columns.values()}
-    ticks = len(rows[by_name["time"].id]) if "time" in by_name else 0
+        values = rows.get(message.channel_id)
+        if values is not None:
+            values.append(message.data)
+    ticks = min((len(v) for v in rows.values()), default=0)
     signals: dict[str, np.ndarray] = {}
-    for name, channel in by_name.items():
-        values = rows[channel.id]
-        if len(values) != ticks:
-            continue  # a column missing on some ticks (the recorder leaves those out too)
-        shape = tuple(json.loads(channel.metadata["shape"]))
-        dtype = np.dtype(channel.metadata["dtype"])
-        stacked = np.array(values, dtype=np.float64).reshape((ticks, *shape))
-        signals[name] = stacked.astype(dtype)
-    if "time" in signals:
-        signals = {"time": signals.pop("time"), **signals}
-    return LogData(layout, signals, metadata, contents.complete)
+    for column in columns:
+        payloads = rows[channel_of[column.name]][:ticks]
+        if column.dtype == "str":
+            text = [cdr.decode("std_msgs/msg/String", p)["data"] for p in payloads]
+            signals[column.name] = np.array(text, dtype=object).astype(str)
+            continue
+        data = [cdr.decode("std_msgs/msg/Float64MultiArray", p)["data"] for p in payloads]
+        stacked = np.array(data, dtype=np.float64).reshape((ticks, *column.shape))
+        signals[column.name] = stacked.astype(column.dtype)
+    return LogData(layout, columns, signals, metadata, contents.complete)
 
 
-def write_columns(
-    path: str | Path,
-    layout: LogLayout,
-    signals: Mapping[str, np.ndarray],
-    metadata: Mapping[str, Any] | None = None,
+def inferred_columns(signals: Mapping[str, np.ndarray]) -> tuple[Column, ...]:
+    """Columns for signals saved without their declaration (recordings before columns)."""
+    kinds = {"b": "bool", "i": "int64", "u": "int64", "f": "float64", "U": "str", "O": "str"}
+    return tuple(
+        Column(name, np.asarray(v).shape[1:], kinds[np.asarray(v).dtype.kind], "", "")
+        for name, v in signals.items()
+    )
+
+
+def write_recording(
+    path: str | Path, layout: LogLayout, recording: Recording, chunk_seconds: float = CHUNK_SECONDS
 ) -> Path:
-    """Log a finished recording's columns (each with time as its first axis), tick by tick."""
-    if "time" not in signals:
-        raise LogFileError(f"{path}: the columns need 'time'")
-    arrays = {name: np.asarray(value) for name, value in signals.items()}
-    with RunLog(path, layout, metadata) as log:
+    """Log a finished recording, tick by tick, as the runner would have streamed it."""
+    columns = recording.columns or inferred_columns(recording.signals)
+    arrays = {c.name: np.asarray(recording.signals[c.name]) for c in columns}
+    with RunLog(path, layout, chunk_seconds) as log:
+        log.open(columns, recording.metadata)
         for k in range(len(arrays["time"])):
-            log.tick({name: value[k] for name, value in arrays.items()})
+            log.write({name: value[k] for name, value in arrays.items()})
     return log.path
