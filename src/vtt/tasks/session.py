@@ -21,7 +21,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from vtt.backends.factory import ScriptedTwin, make_backend
+from vtt.backends.factory import ScriptedTwin, robot_backend
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
@@ -31,6 +31,9 @@ from vtt.core.runner import _row, check_period, run_columns
 from vtt.core.signals import Command, Diagnostics, MemberCommand
 from vtt.core.supervisor import FaultEvent, Supervisor
 from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
+from vtt.experiments.backends import BACKENDS, BackendFactory
+from vtt.sim.backend import SimParams
+from vtt.sim.scene import Scene
 from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
 from vtt.tasks.references import Plan, plan
 from vtt.tasks.scene import task_scene, twin_params
@@ -123,6 +126,13 @@ def _hold_command(members: tuple[str, ...], diagnostics: Diagnostics) -> Command
     return Command({m: MemberCommand.hold() for m in members}, (), True, diagnostics)
 
 
+def make_backend(kind: str, scene: Scene, params: SimParams, seed: int, port: str | None):
+    """The backend ``kind``: ``sim``, ``emulator`` (:class:`BackendFactory`) or a robot file."""
+    if kind in BACKENDS:
+        return BackendFactory(kind)(scene, params, seed)
+    return robot_backend(kind, port, scene.truss.member_names)
+
+
 def _controller(task: Task, the_plan: Plan, truss):
     if the_plan.member_controller is not None:
         return the_plan.member_controller
@@ -212,7 +222,7 @@ def run_task(
                 break
             t = robot.time - start
             while events and events[0].time <= t + 1e-9:
-                twin.remove_object(events.pop(0).remove)
+                robot.scene.remove_object(events.pop(0).remove)
             while faults and faults[0].at <= t + 1e-9:
                 fault = faults.pop(0)
                 twin.apply_fault(fault.kind, fault.member, t, fault.duration)
