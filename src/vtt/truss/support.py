@@ -13,6 +13,7 @@ Pure functions of positions (numpy only).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -184,11 +185,11 @@ def member_clearance(
     """Smallest clearance between members that share no node (members at one node meet there)."""
     P = np.asarray(positions, dtype=float).reshape(truss.num_nodes, 3)
     pairs = non_adjacent_pairs(truss) if pairs is None else pairs
-    best, which = np.inf, ()
+    best, which = np.inf, (-1, -1)
     ends = truss.member_nodes
     for i, j in pairs.tolist():
         (a, b), (c, d) = ends[i], ends[j]
         gap = segment_distance(P[a], P[b], P[c], P[d]) - 2.0 * radius
         if gap < best:
             best, which = gap, (i, j)
-    return Clearance(float(best), which)
+    return Clearance(float(best), which if math.isfinite(best) else ())
