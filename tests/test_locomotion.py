@@ -83,10 +83,11 @@ def step():
     return g, rolling_step(g, g.truss.positions, (0, 1, 2), edge)
 
 
-def test_a_step_keeps_its_loaded_supports_still_and_lands_at_zero_speed(step):
+def test_a_step_keeps_its_loaded_supports_still_and_lowers_at_zero_speed(step):
     g, s = step
-    for phase in range(3):
-        supports = [k for k in s.supports(phase) if k != (s.k_new if phase == 0 else s.k_old)]
+    # phases 1 and 2 on the old face; phase 3 on the edge (k_new closes the touchdown gap
+    # there in the plan, the real truss having tipped onto it)
+    for phase, supports in enumerate((list(s.face), list(s.face), list(s.edge))):
         start = s.pose(g, phase, 0.0)[supports]
         for u in np.linspace(0, 1, 9):
             assert np.allclose(s.pose(g, phase, float(u))[supports], start, atol=1e-12)
@@ -96,7 +97,7 @@ def test_a_step_keeps_its_loaded_supports_still_and_lands_at_zero_speed(step):
     def k_new_at(tau: float) -> np.ndarray:
         return s.pose(g, 0, phase_progress(tau))[s.k_new]
 
-    assert abs(k_new_at(1.0)[2]) < 1e-9
+    assert abs(k_new_at(1.0)[2] - g.limits.touchdown_gap) < 1e-3  # the gap, then tipping
     speed = np.linalg.norm(k_new_at(1.0) - k_new_at(1.0 - 1e-4)) / (1e-4 * s.durations[0])
     assert speed < 1e-4
     rest = lengths_from_positions(g.truss, g.truss.positions)

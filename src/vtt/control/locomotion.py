@@ -5,12 +5,13 @@ z = 0). A rolling step over an edge (i, j) of F onto the adjacent face
 F' = (i, j, k_new) keeps the truss quasi-static and every loaded support still,
 in three phases of member length changes (minimum-jerk in time):
 
-1. *Lower*: k_new swings about the edge axis down to the floor (to where the
-   rest shape rolled over the edge puts it), the other free nodes moving so that
-   the centre of mass stays over F with a margin. k_new touches down with zero
-   planned speed.
-2. *Shift*: on four supports (F and k_new) the free nodes move the centre of
-   mass over the edge, into F' with a margin.
+1. *Lower*: k_new swings about the edge axis down to a small gap above the
+   floor (short of where the rest shape rolled over the edge puts it), the other
+   free nodes moving so that the centre of mass stays over F with a margin; it
+   arrives with zero planned speed.
+2. *Shift*: the free nodes move the centre of mass over the edge, into F' with
+   a margin: the truss tips about the edge through the gap's small angle onto
+   k_new (the bounded touchdown).
 3. *Roll*: the old face's third node k_old swings up about the edge axis while
    the rest returns to the rest shape: the truss ends at rest on F'.
 
@@ -77,6 +78,12 @@ class RollLimits:
             share no node [m], with members of radius ``member_radius``.
         member_radius: Radius of a member column [m].
         lift: Smallest height of a node off the floor unless it is a support [m].
+        touchdown_gap: Height above the floor [m] at which phase 1 leaves k_new. On four
+            supports a stiff truss is over-constrained: the sag of its members under its
+            own weight (~1 cm at the far nodes) would press k_new into the floor with
+            hundreds of newtons. Left 3 cm up, k_new is touched down by the truss
+            tipping over the edge as phase 2 moves the centre of mass past it, a turn
+            of about 1° at a speed the small offset keeps low.
         member_speed: Largest planned member length rate [m/s]: half the
             spiral zipper's free speed (about 5 cm/s), so the length loops keep up.
         min_phase: Shortest phase [s].
@@ -89,6 +96,7 @@ class RollLimits:
     clearance: float = 0.02
     member_radius: float = MEMBER_RADIUS
     lift: float = 0.05
+    touchdown_gap: float = 0.03
     member_speed: float = 0.025
     min_phase: float = 8.0
     force_margin: float = 0.8
@@ -213,6 +221,8 @@ class RollStep:
         poses: Rest on ``face``, landed, shifted, rest on the next face, each (N, 3) [m].
         durations: Of the three phases [s].
         rotation: The roll's rotation about the edge (R (3, 3), pivot (3,)).
+        landing_angle: How far k_new swings in phase 1 [rad]: the roll's angle less
+            the touchdown gap.
     """
 
     face: tuple[int, int, int]
@@ -222,6 +232,7 @@ class RollStep:
     poses: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     durations: tuple[float, float, float]
     rotation: tuple[np.ndarray, np.ndarray]
+    landing_angle: float
 
     @property
     def next_face(self) -> tuple[int, int, int]:
@@ -247,7 +258,8 @@ class RollStep:
         R_full, pivot = self.rotation
         if phase in (0, 2):
             k = self.k_new if phase == 0 else self.k_old
-            partial = rotation_about(_rotation_axis(R_full), s * _rotation_angle(R_full))
+            angle = self.landing_angle if phase == 0 else _rotation_angle(R_full)
+            partial = rotation_about(_rotation_axis(R_full), s * angle)
             P[k] = _rotate(self.poses[0][k][None, :], partial, pivot)[0]
         return geometry.carry_inner(P, self.poses[0])
 
@@ -382,9 +394,17 @@ def rolling_step(
     R, pivot = roll_rotation(rest, edge, k_old, k_new)
     rolled = geometry.carry_inner(_rotate(rest, R, pivot), rest)
     rolled[list(geometry.inner)] = _rotate(rest[list(geometry.inner)], R, pivot)
-    # the free nodes start from the rest shape, the rolled one and halfway between them
+    # k_new stops the touchdown gap above the floor: the centre of mass tips the truss
+    # onto it when phase 2 moves it past the edge (see RollLimits.touchdown_gap)
+    d = (rest[edge[1]] - rest[edge[0]]) / np.linalg.norm(rest[edge[1]] - rest[edge[0]])
+    v = rest[k_new] - pivot
+    radius = float(np.linalg.norm(v - (v @ d) * d))
+    landing_angle = _rotation_angle(R) - geometry.limits.touchdown_gap / radius
     landing = rest.copy()
-    landing[k_new] = rolled[k_new]
+    landing[k_new] = _rotate(
+        rest[k_new][None, :], rotation_about(_rotation_axis(R), landing_angle), pivot
+    )[0]
+    # the free nodes start from the rest shape, the rolled one and halfway between them
     guesses = [landing, 0.5 * (rest + rolled), rolled]
     fixed = (*face, k_new)
     landed = key_pose(geometry, landing, fixed, face, carry_from=rest, guesses=guesses)
@@ -399,7 +419,7 @@ def rolling_step(
         _phase_duration(truss, shifted, rolled, limits),
     )
     a, b, c = sorted(face)
-    return RollStep((a, b, c), edge, k_old, k_new, poses, durations, (R, pivot))
+    return RollStep((a, b, c), edge, k_old, k_new, poses, durations, (R, pivot), landing_angle)
 
 
 def phase_progress(tau: float) -> float:

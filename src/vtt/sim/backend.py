@@ -198,7 +198,8 @@ class TrussPlant:
 
     def record_columns(self) -> tuple[Column, ...]:
         """The columns of :meth:`record`: true node positions, member forces and lengths,
-        rest lengths, each box's position, each external load cell's force."""
+        rest lengths, each box's position, each external load cell's force, and on a
+        free-standing truss (``supports="ground"``) the ground's force on each node."""
         nodes, members = self.scene.truss.num_nodes, len(self.member_names)
         columns = [
             Column("true_node_positions", (nodes, 3), "float64", "m", "node positions (physics)"),
@@ -214,6 +215,10 @@ class TrussPlant:
             columns.append(
                 Column(f"load_cell_{name}", (3,), "float64", "N", f"force on load cell {name}")
             )
+        if self.scene.supports == "ground":
+            columns.append(
+                Column("ground_forces", (nodes, 3), "float64", "N", "ground's force on each node")
+            )
         return tuple(columns)
 
     def record(self) -> dict[str, Any]:
@@ -228,6 +233,8 @@ class TrussPlant:
             out[f"box_{name}_position"] = self.data.xpos[body].copy()
         for name in self.index.load_cells:
             out[f"load_cell_{name}"] = self.index.load_cell_force(self.data, name)
+        if self.scene.supports == "ground":
+            out["ground_forces"] = self.index.ground_forces(self.model, self.data)
         return out
 
 

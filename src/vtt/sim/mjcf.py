@@ -322,6 +322,33 @@ class SceneIndex:
         """Command each member's rest-length rate [m/s], shape (M,)."""
         data.ctrl[self.member_actuators] = np.asarray(rates, dtype=float)
 
+    def ground_forces(self, model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
+        """Force the ground puts on each node, world axes, shape (N, 3) [N] (zero off it).
+
+        The sum over the node's contacts with the ``ground`` geom of MuJoCo's contact
+        force (normal and friction), turned from the contact frame into world axes.
+        """
+        out = np.zeros((len(self.node_bodies), 3))
+        ground = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "ground")
+        if ground < 0:
+            return out
+        row_of = {int(body): row for row, body in enumerate(self.node_bodies)}
+        wrench = np.zeros(6)
+        for c in range(data.ncon):
+            contact = data.contact[c]
+            if ground not in (contact.geom1, contact.geom2):
+                continue
+            other = contact.geom2 if contact.geom1 == ground else contact.geom1
+            row = row_of.get(int(model.geom_bodyid[other]))
+            if row is None:
+                continue
+            mujoco.mj_contactForce(model, data, c, wrench)
+            # the contact frame's first row is the normal, from geom1 to geom2; the
+            # force is geom1's on geom2
+            force = contact.frame.reshape(3, 3).T @ wrench[:3]
+            out[row] += force if contact.geom2 == other else -force
+        return out
+
     def load_cell_force(self, data: mujoco.MjData, name: str) -> np.ndarray:
         """Force the held node applies to load cell ``name``, world axes (3,) [N].
 

@@ -40,6 +40,7 @@ from vtt.core.signals import (
     ModuleSettings,
     Observation,
 )
+from vtt.tasks.rolling import roll_reference
 from vtt.tasks.spec import (
     CircleMotion,
     GraspMotion,
@@ -54,6 +55,7 @@ from vtt.tasks.spec import (
     NodeMotion,
     PaperMotion,
     PolylineMotion,
+    RollReference,
     SceneObject,
     Task,
     TaskError,
@@ -211,6 +213,12 @@ def plan(task: Task, truss: Truss) -> Plan:
         return _grasp_plan(task, ref, truss)
     if isinstance(ref, GraspSequence):
         return _sequence_plan(ref, truss)
+    if isinstance(ref, RollReference):
+        function, duration, squeeze = roll_reference(ref, truss)
+        stands = tuple(
+            SceneEvent(function.stand_removed, stand_name(o)) for o in task.scene.objects if o.stand
+        )
+        return Plan(function, duration, ref.settle, stands, function.object_center, squeeze)
     raise TaskError(f"unknown reference {ref!r}")
 
 

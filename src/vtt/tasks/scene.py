@@ -7,7 +7,7 @@ import numpy as np
 from vtt.experiments.common import TwinParams, calibrated_params, params_with, scene_options
 from vtt.sim.scene import NODE_FRICTION, NODE_RADIUS, PAD_FRICTION, Box, ExternalLoadCell, Scene
 from vtt.tasks.references import stand_name
-from vtt.tasks.spec import GraspMotion, GraspSequence, Task, TaskError
+from vtt.tasks.spec import GraspMotion, GraspSequence, RollReference, Task, TaskError
 from vtt.truss.model import Truss
 
 #: Footprint of the stand an object is handed over on [m]: half the paper's cube, so
@@ -56,4 +56,7 @@ def task_scene(task: Task, truss: Truss, params: TwinParams) -> Scene:
                 )
             )
     cells = tuple(ExternalLoadCell(f"cell_{n}", n) for n in task.scene.load_cells)
-    return Scene(truss, boxes=tuple(boxes), load_cells=cells, **scene_options(params))
+    # a rolling truss stands free on the floor; its file's supports only fix the
+    # controller's frame
+    supports = "ground" if isinstance(task.reference, RollReference) else "pinned"
+    return Scene(truss, supports, boxes=tuple(boxes), load_cells=cells, **scene_options(params))

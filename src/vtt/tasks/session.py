@@ -36,8 +36,16 @@ from vtt.sim.backend import SimParams
 from vtt.sim.scene import Scene
 from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
 from vtt.tasks.references import Plan, plan
+from vtt.tasks.rolling import roll_metrics
 from vtt.tasks.scene import task_scene, twin_params
-from vtt.tasks.spec import GraspMotion, GraspSequence, MemberForceRamp, NodeForceRamp, Task
+from vtt.tasks.spec import (
+    GraspMotion,
+    GraspSequence,
+    MemberForceRamp,
+    NodeForceRamp,
+    RollReference,
+    Task,
+)
 
 #: A carried object is held while its centre stays this close to the grasp midpoint
 #: [m]: a quarter of the paper's 20 cm cube (the grasp experiment's threshold).
@@ -365,6 +373,8 @@ def task_metrics(task: Task, the_plan: Plan, truss, recording: Recording) -> dic
             slip = np.linalg.norm(s[f"box_{boxes[0]}_position"] - true_mid, axis=1)
             out["max_slip"] = float(slip[mask].max())
             out["held"] = bool(slip[mask].max() <= HELD_DISTANCE)
+    if isinstance(ref, RollReference):
+        out.update(roll_metrics(task, truss, recording))
     if isinstance(ref, NodeForceRamp) and task.scene.load_cells:
         cell = f"load_cell_cell_{ref.node}"
         if cell in s:

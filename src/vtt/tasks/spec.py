@@ -18,6 +18,8 @@ References (``reference:`` in a file, its ``type`` picks the class):
   force and carry it along a motion of its centre (experiment 3).
 - :class:`GraspSequence` (``grasp_sequence``): a two-node grasp through a task
   sequence of :mod:`vtt.control.sequences` (the octahedron transfer, experiment 4).
+- :class:`RollReference` (``roll``): the truss rolls across the floor to a goal,
+  face by face, holding (or carrying) an object between its grasp nodes.
 
 Motions (``motion:``), offsets from where the node or the object starts:
 ``hold``, ``line``, ``circle``, ``polyline``, ``minimum_jerk``, and ``paper``
@@ -392,8 +394,51 @@ class GraspSequence:
         )
 
 
+@dataclass(frozen=True)
+class RollReference:
+    """The truss rolls across the floor toward ``goal`` (x, y) [m], face by face
+    (:mod:`vtt.control.locomotion`), its grasp ``nodes`` holding their place in the
+    shell; with ``carry_mass`` [kg] > 0 they squeeze the object between them at
+    ``force`` [N] (ramped at ``ramp_rate`` [N/s]) and carry its weight. ``shell``: the
+    nodes that can touch the floor; ``settle`` [s] of rest before the first step and
+    after the last; at most ``max_steps`` face changes."""
+
+    kind: ClassVar[str] = "roll"
+    goal: tuple[float, float]
+    nodes: tuple[str, str]
+    shell: tuple[str, ...]
+    force: float = 0.0
+    carry_mass: float = 0.0
+    ramp_rate: float = 10.0
+    settle: float = 4.0
+    max_steps: int = 4
+
+    def __post_init__(self) -> None:
+        goal = self.goal
+        if not isinstance(goal, (list, tuple)) or len(goal) != 2:
+            raise TaskError(f"roll goal must be two numbers (x, y) [m], got {goal!r}")
+        object.__setattr__(self, "goal", tuple(number(g, "roll goal") for g in goal))
+        object.__setattr__(self, "nodes", names(self.nodes, "roll nodes", 2))
+        object.__setattr__(self, "shell", names(self.shell, "roll shell"))
+        if len(self.shell) < 4:
+            raise TaskError(f"roll shell needs at least 4 nodes, got {list(self.shell)}")
+        object.__setattr__(self, "force", number(self.force, "roll force", 0.0))
+        object.__setattr__(self, "carry_mass", number(self.carry_mass, "roll carry_mass", 0.0))
+        object.__setattr__(self, "ramp_rate", number(self.ramp_rate, "roll ramp_rate", 0, True))
+        object.__setattr__(self, "settle", number(self.settle, "roll settle", 0.0, True))
+        steps = self.max_steps
+        if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+            raise TaskError(f"roll max_steps must be an integer >= 1, got {steps!r}")
+
+
 TaskReferenceSpec = (
-    HoldReference | NodeForceRamp | MemberForceRamp | NodeMotion | GraspMotion | GraspSequence
+    HoldReference
+    | NodeForceRamp
+    | MemberForceRamp
+    | NodeMotion
+    | GraspMotion
+    | GraspSequence
+    | RollReference
 )
 REFERENCES: Mapping[str, type] = MappingProxyType(
     {
@@ -405,6 +450,7 @@ REFERENCES: Mapping[str, type] = MappingProxyType(
             NodeMotion,
             GraspMotion,
             GraspSequence,
+            RollReference,
         )
     }
 )
@@ -622,6 +668,6 @@ def default_controlled_nodes(reference: TaskReferenceSpec) -> tuple[str, ...]:
     """The nodes a reference moves or pushes (none for a hold or a member ramp)."""
     if isinstance(reference, (NodeForceRamp, NodeMotion)):
         return (reference.node,)
-    if isinstance(reference, (GraspMotion, GraspSequence)):
+    if isinstance(reference, (GraspMotion, GraspSequence, RollReference)):
         return tuple(reference.nodes)
     return ()

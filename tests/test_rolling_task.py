@@ -1,0 +1,49 @@
+"""Rolling tasks: the free-standing twin's ground forces, the controller's frame, the files."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vtt.sim.backend import TrussPlant
+from vtt.sim.scene import Scene
+from vtt.tasks.library import find_task
+from vtt.tasks.preflight import task_truss
+from vtt.tasks.rolling import frame_transform
+from vtt.tasks.spec import RollReference, TaskError
+from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
+from vtt.truss.library import octahedron
+from vtt.truss.parameters import GRAVITY
+
+
+def test_the_ground_carries_the_free_standing_truss_on_its_bottom_face():
+    truss = octahedron()
+    plant = TrussPlant(Scene(truss, supports="ground"))
+    for _ in range(100):
+        plant.step_period()
+    forces = plant.record()["ground_forces"]
+    assert np.isclose(forces[:, 2].sum(), truss.total_mass * GRAVITY, rtol=1e-3)
+    down = {truss.node_names[k] for k in np.flatnonzero(forces[:, 2] > 1.0)}
+    assert down == {"b0", "b1", "b2"}
+    assert "ground_forces" in [c.name for c in plant.record_columns()]
+
+
+def test_the_controller_frame_is_where_forward_kinematics_puts_a_turned_pose():
+    truss = task_truss(find_task("octahedron_roll"))
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        P = truss.positions + rng.normal(scale=0.03, size=truss.positions.shape)
+        axis = rng.normal(size=3)
+        from vtt.control.locomotion import rotation_about
+
+        turned = P @ rotation_about(axis, float(rng.uniform(-2, 2))).T + rng.normal(size=3)
+        R, t = frame_transform(truss, turned)
+        fk = forward_kinematics(truss, lengths_from_positions(truss, turned), guess=P)
+        assert np.allclose(turned @ R.T + t, fk.positions, atol=1e-8)
+
+
+def test_a_roll_reference_names_its_bad_entry():
+    with pytest.raises(TaskError, match="roll goal"):
+        RollReference((1.0,), ("g0", "g1"), ("b0", "b1", "b2", "t0"))  # type: ignore[arg-type]
+    with pytest.raises(TaskError, match="max_steps"):
+        RollReference((1.0, 0.0), ("g0", "g1"), ("b0", "b1", "b2", "t0"), max_steps=0)
