@@ -47,3 +47,35 @@ def test_a_roll_reference_names_its_bad_entry():
         RollReference((1.0,), ("g0", "g1"), ("b0", "b1", "b2", "t0"))  # type: ignore[arg-type]
     with pytest.raises(TaskError, match="max_steps"):
         RollReference((1.0, 0.0), ("g0", "g1"), ("b0", "b1", "b2", "t0"), max_steps=0)
+
+
+@pytest.mark.parametrize("name", ["octahedron_roll", "octahedron_roll_carry"])
+def test_a_rolling_task_survives_a_round_trip_through_yaml(name, tmp_path):
+    from vtt.tasks.io import dumps_task, load_task
+
+    task = find_task(name)
+    path = tmp_path / f"{name}.yaml"
+    path.write_text(dumps_task(task, "yaml"))
+    again = load_task(path)
+    assert again.reference == task.reference and again.scene == task.scene
+
+
+def test_the_carry_task_plans_two_steps_over_a_metre_within_the_limits():
+    from vtt.tasks.preflight import preflight
+    from vtt.tasks.rolling import roll_geometry, roll_plan
+
+    task = find_task("octahedron_roll_carry")
+    report = preflight(task)
+    assert report.duration > 0
+    truss = task_truss(task)
+    ref = task.reference
+    assert isinstance(ref, RollReference)
+    plan = roll_plan(ref, truss)
+    geometry = roll_geometry(ref, truss)
+    assert len(plan.steps) >= 2
+    start, end = geometry.com(plan.steps[0].poses[0]), geometry.com(plan.steps[-1].poses[3])
+    goal = np.array(ref.goal) - start[:2]
+    assert (end - start)[:2] @ goal / np.linalg.norm(goal) >= 1.0
+    for check in plan.checks:
+        assert check.force_ratio <= geometry.limits.force_margin + 1e-3
+        assert check.min_clearance >= 0.0

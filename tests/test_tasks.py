@@ -24,10 +24,13 @@ PAPER_TASKS = {
     "grasp_yz_circle", "grasp_xz_circle", "grasp_oblique_circle", "octahedron_transfer",
 }  # fmt: skip
 
+#: Beyond the paper: rolling across the floor (tests/test_rolling_task.py).
+ROLL_TASKS = {"octahedron_roll", "octahedron_roll_carry"}
+
 
 def test_the_library_has_one_task_per_trial_type_of_the_paper_and_each_passes_preflight():
-    assert set(task_names()) == PAPER_TASKS
-    for name in task_names():
+    assert set(task_names()) == PAPER_TASKS | ROLL_TASKS
+    for name in sorted(PAPER_TASKS):
         report = preflight(find_task(name))
         assert report.duration > 0 and report.samples >= 2
 

@@ -6,6 +6,7 @@ import argparse
 import json
 import signal
 import sys
+from pathlib import Path
 
 from vtt.cli.common import add_command
 
@@ -19,6 +20,13 @@ def cmd_run(args: argparse.Namespace) -> None:
     from vtt.tasks.session import StopRequest, print_summary, run_task
 
     task = find_task(args.task)
+    log = args.log
+    if args.report:
+        from vtt.tasks.spec import RollReference
+
+        if not isinstance(task.reference, RollReference):
+            raise SystemExit("vtt run: --report: report pages exist for rolling tasks only")
+        log = log or str(Path(args.report) / "run.mcap")
     stop = StopRequest()
 
     def on_signal(number, frame) -> None:
@@ -31,7 +39,7 @@ def cmd_run(args: argparse.Namespace) -> None:
             args.backend,
             port=args.port,
             duration=args.duration,
-            log=args.log,
+            log=log,
             stop=stop,
             progress=sys.stderr,
         )
@@ -39,6 +47,14 @@ def cmd_run(args: argparse.Namespace) -> None:
         for s, handler in previous.items():
             signal.signal(s, handler)
     print_summary(result, sys.stderr if args.json else sys.stdout)
+    if args.report and result.log is not None:
+        from vtt.tasks.preflight import task_truss
+        from vtt.tasks.roll_report import write_roll_report
+
+        page = write_roll_report(
+            task, task_truss(task), result.log, result.summary(), Path(args.report)
+        )
+        print(f"  report: {page}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(result.summary(), default=float))
     if not result.ok:
@@ -55,3 +71,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
     p.add_argument("--log", help="write the run's log to this file")
     p.add_argument("--json", action="store_true", help="print one summary object last on stdout")
+    p.add_argument(
+        "--report",
+        metavar="DIR",
+        help="rolling tasks: write a report page (plan from above, each step, a video) to DIR",
+    )

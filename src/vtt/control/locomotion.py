@@ -81,13 +81,21 @@ class RollLimits:
         touchdown_gap: Height above the floor [m] at which phase 1 leaves k_new. On four
             supports a stiff truss is over-constrained: the sag of its members under its
             own weight (~1 cm at the far nodes) would press k_new into the floor with
-            hundreds of newtons. Left 3 cm up, k_new is touched down by the truss
-            tipping over the edge as phase 2 moves the centre of mass past it, a turn
-            of about 1° at a speed the small offset keeps low.
+            hundreds of newtons; and with k_new on the floor the two faces at the edge
+            are coplanar, a flat fold where the truss has an infinitesimal mechanism
+            (its forward kinematics is singular); and the lower k_new swings, the more
+            the base members pull. Left 25 cm up (8° short of flat on the octahedron's
+            1.7 m radius), k_new is touched down by the truss tipping over the edge as
+            phase 2 moves the centre of mass past it: an 8° turn that starts from rest
+            with the centre of mass 2 cm past the edge.
         member_speed: Largest planned member length rate [m/s]: half the
             spiral zipper's free speed (about 5 cm/s), so the length loops keep up.
         min_phase: Shortest phase [s].
         force_margin: Fraction of each member's force limit the statics may use.
+        floor_friction: The statics' floor holds a support in every direction (its
+            friction takes horizontal loads) rather than only vertically
+            (:func:`floor_supports`, the bound for a floor without friction, which no
+            step of the octahedron meets within its members' force limits).
     """
 
     margin: float = 0.05
@@ -96,7 +104,8 @@ class RollLimits:
     clearance: float = 0.02
     member_radius: float = MEMBER_RADIUS
     lift: float = 0.05
-    touchdown_gap: float = 0.03
+    touchdown_gap: float = 0.25
+    floor_friction: bool = True
     member_speed: float = 0.025
     min_phase: float = 8.0
     force_margin: float = 0.8
@@ -243,8 +252,14 @@ class RollStep:
     def duration(self) -> float:
         return float(sum(self.durations))
 
+    def statics_supports(self, phase: int) -> tuple[int, ...]:
+        """The nodes the statics of ``phase`` stands on: the old face while lowering, the
+        next one from the shift on (where the truss has tipped onto k_new, the larger load)."""
+        return self.face if phase == 0 else self.next_face
+
     def supports(self, phase: int) -> tuple[int, ...]:
-        """Nodes on the floor in ``phase`` (0, 1, 2)."""
+        """Nodes the truss can stand on in ``phase`` (0, 1, 2): the old face, then it and
+        k_new (the polygon of the margin while the centre of mass crosses the edge)."""
         if phase == 0:
             return self.face
         if phase == 1:
@@ -358,8 +373,9 @@ def key_pose(
         )
         violation = float(np.min(constraints(result.x)))
         worst = max(worst, violation)
-        if violation >= -1e-4 and (best is None or result.fun < best[0]):
+        if violation >= -1e-4:  # the first guess that converges inside the limits
             best = (float(result.fun), result.x)
+            break
     if best is None:
         raise LocomotionError(f"no pose keeps the constraints (least violation {-worst:.3f} m)")
     return pose(best[1])
@@ -404,12 +420,15 @@ def rolling_step(
     landing[k_new] = _rotate(
         rest[k_new][None, :], rotation_about(_rotation_axis(R), landing_angle), pivot
     )[0]
-    # the free nodes start from the rest shape, the rolled one and halfway between them
-    guesses = [landing, 0.5 * (rest + rolled), rolled]
+    # the free nodes start from halfway between the rest shape and the rolled one, the
+    # rest shape or the rolled one
+    guesses = [0.5 * (rest + rolled), landing, rolled]
     fixed = (*face, k_new)
     landed = key_pose(geometry, landing, fixed, face, carry_from=rest, guesses=guesses)
+    # its statics on the next face: once past the edge the truss tips onto k_new
+    next_face = (*edge, k_new)
     shifted = key_pose(
-        geometry, landed, fixed, fixed, edge, k_new, carry_from=rest, guesses=[landed, rolled]
+        geometry, landed, fixed, next_face, edge, k_new, carry_from=rest, guesses=[landed, rolled]
     )
     poses = (rest, landed, shifted, rolled)
     limits = geometry.limits
@@ -448,15 +467,31 @@ class StepCheck:
     effort: float
 
 
+def floor_supports(P: np.ndarray, supports: Sequence[int]) -> dict[int, tuple[bool, bool, bool]]:
+    """How the floor holds each support node in the statics: vertically only (a floor
+    without friction, which leaves every horizontal load to the members: friction can
+    only take some of it off them), plus the least horizontal hold that stops the
+    truss sliding or turning (one node in x and y, one more in one horizontal axis)."""
+    held: dict[int, tuple[bool, bool, bool]] = {k: (False, False, True) for k in supports}
+    if len(supports) >= 2:
+        a, b = supports[0], supports[1]
+        held[a] = PINNED
+        along_x = abs(P[b, 0] - P[a, 0]) > abs(P[b, 1] - P[a, 1])
+        held[b] = (False, True, True) if along_x else (True, False, True)
+    return held
+
+
 def pose_statics(geometry: RollGeometry, P: np.ndarray, supports: Sequence[int]) -> np.ndarray:
-    """Member forces [N] of pose P on ``supports`` (held by friction: pinned), with the
-    object's weight and the grasp's squeeze as loads on the grasp nodes."""
+    """Member forces [N] of pose P on ``supports`` (held in every direction, or as
+    :func:`floor_supports` says without floor friction), with the object's weight and
+    the grasp's squeeze as loads on the grasp nodes."""
     truss = geometry.truss
-    floor = set(supports)
-    nodes = [
-        Node(n.name, _xyz(P[k]), n.mass, PINNED if k in floor else FREE)
-        for k, n in enumerate(truss.nodes)
-    ]
+    held = (
+        {k: PINNED for k in supports}
+        if geometry.limits.floor_friction
+        else floor_supports(P, supports)
+    )
+    nodes = [Node(n.name, _xyz(P[k]), n.mass, held.get(k, FREE)) for k, n in enumerate(truss.nodes)]
     loads: dict[str, np.ndarray] = {}
     carried = geometry.carried
     if carried is not None:
@@ -489,7 +524,7 @@ def check_step(geometry: RollGeometry, step: RollStep, samples: int = 12) -> Ste
             )
             L = lengths_from_positions(truss, P)
             stroke = min(stroke, float(np.min(np.minimum(L - limits[:, 0], limits[:, 1] - L))))
-            lam = pose_statics(geometry, P, sup)
+            lam = pose_statics(geometry, P, step.statics_supports(phase))
             force = max(force, float(np.max(np.abs(lam))))
             bound = np.where(lam >= 0, force_limits[:, 1], -force_limits[:, 0])
             ratio = max(ratio, float(np.max(np.abs(lam) / bound)))
@@ -576,7 +611,7 @@ def plan_roll(
         if tolerance is not None and here <= tolerance:
             break
         best: tuple[float, RollStep, StepCheck] | None = None
-        for a, b in ((face[0], face[1]), (face[1], face[2]), (face[0], face[2])):
+        for a, b in _edges_toward(geometry, P, face, target, here):
             try:
                 step = rolling_step(geometry, P, face, (a, b))
             except LocomotionError:
@@ -605,6 +640,28 @@ def plan_roll(
         checks.append(check)
         previous, face, P = step.face, step.next_face, step.poses[3]
     return RollPlan(tuple(steps), tuple(checks), (float(target[0]), float(target[1])))
+
+
+def _edges_toward(
+    geometry: RollGeometry, P: np.ndarray, face: tuple[int, int, int], goal: np.ndarray, here: float
+) -> list[tuple[int, int]]:
+    """The edges of ``face`` whose roll (a rigid turn of the rest pose, cheap) brings the
+    centre of mass closer to ``goal`` than ``here`` [m], nearest first: only these are
+    worth planning."""
+    truss = geometry.truss
+    faces = shell_faces(truss, geometry.shell, P)
+    ranked = []
+    for edge in ((face[0], face[1]), (face[1], face[2]), (face[0], face[2])):
+        (k_old,) = set(face) - set(edge)
+        others = [f for f in faces if set(edge) <= set(f) and k_old not in f]
+        if not others:
+            continue
+        (k_new,) = set(others[0]) - set(edge)
+        R, pivot = roll_rotation(P, edge, k_old, k_new)
+        distance = float(np.linalg.norm(geometry.com(_rotate(P, R, pivot))[:2] - goal))
+        if distance < here:
+            ranked.append((distance, edge))
+    return [edge for _, edge in sorted(ranked)]
 
 
 def floor_face(
