@@ -193,3 +193,33 @@ def test_preflight_stroke_check_agrees_with_the_member_lengths_of_the_reference(
         else:
             with pytest.raises(PreflightError, match="outside its stroke"):
                 preflight(task_from_dict(data))
+
+
+@pytest.mark.parametrize(
+    "trajectory",
+    ["x_line", "y_line", "z_line", "xy_circle", "yz_circle", "xz_circle", "oblique_circle"],
+)
+def test_the_library_grasp_task_is_the_paper_experiment_s_trial(trajectory):
+    from vtt.experiments.common import TrialSpec, calibrated_params
+    from vtt.experiments.manipulation import grasp_trial as experiment_trial
+    from vtt.tasks.trials import grasp_trial
+
+    ours = grasp_trial(find_task(f"grasp_{trajectory}"))
+    theirs = experiment_trial(
+        TrialSpec("manipulation", "t", "paper", 1, {"trajectory": trajectory}), calibrated_params()
+    )
+    assert ours.grasp_nodes == theirs.grasp_nodes and ours.controller == theirs.controller
+    assert ours.duration == pytest.approx(theirs.duration)
+    assert [r.time for r in ours.removals] == pytest.approx([r.time for r in theirs.removals])
+    assert ours.drop.distance == theirs.drop.distance and ours.drop.after == theirs.drop.after
+    for box, other in zip(ours.scene.boxes, theirs.scene.boxes, strict=True):
+        assert (box.size, box.mass, box.static, box.friction) == (
+            other.size, other.mass, other.static, other.friction,
+        )  # fmt: skip
+        assert np.allclose(box.position, other.position)
+    for t in np.linspace(0.0, theirs.duration, 97):
+        a, b = ours.reference(float(t)), theirs.reference(float(t))
+        for n in ours.grasp_nodes:
+            assert np.allclose(a.positions[n], b.positions[n], atol=1e-12)
+            assert np.allclose(a.forces[n], b.forces[n], atol=1e-12)
+            assert np.allclose(a.velocities[n], b.velocities[n], atol=1e-12)
