@@ -181,3 +181,19 @@ def test_the_fault_is_in_the_mcap_log_and_on_diagnostics(tmp_path):
                 module.append(m.log_time_ns * 1e-9)
     assert supervisor == [{"kind": "sensor", "member": "m03", "reaction": "hold"}]
     assert module and module[0] == pytest.approx(result.faults[0].time, abs=1e-6)
+
+
+def test_a_module_losing_power_on_the_emulator_ends_the_run_with_its_log_closed(tmp_path):
+    from vtt.core.mcapio import read_records
+    from vtt.core.runlog import read_log
+
+    data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
+    data["faults"] = [{"type": "power_off", "at": 2.0, "member": "m13"}]
+    log = tmp_path / "p.mcap"
+    result = run_task(task_from_dict(data), "emulator", log=log)
+    assert not result.ok and [f.kind for f in result.faults] == ["module_timeout"]
+    assert 2.0 < result.faults[0].time < 2.5 and result.duration_s < 3.0
+    assert read_records(log).complete  # the timeout no longer discards the run's record
+    logged = read_log(log)
+    assert logged.metadata["faults"][0]["kind"] == "module_timeout"
+    assert len(logged.signals["time"]) == len(result.recording["time"]) > 100
