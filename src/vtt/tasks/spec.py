@@ -106,6 +106,11 @@ def names(value: object, what: str, count: int | None = None) -> tuple[str, ...]
     return out
 
 
+def by_kind(*classes: type) -> Mapping[str, type]:
+    """A read-only table of ``classes`` by their ``kind`` (the ``type`` in a file)."""
+    return MappingProxyType({c.kind: c for c in classes})  # type: ignore[attr-defined]
+
+
 # --- motions -------------------------------------------------------------------------------
 
 
@@ -228,18 +233,13 @@ class PaperMotion:
 
 
 Motion = HoldMotion | LineMotion | CircleMotion | PolylineMotion | MinimumJerkMotion | PaperMotion
-MOTIONS: Mapping[str, type] = MappingProxyType(
-    {
-        c.kind: c
-        for c in (
-            HoldMotion,
-            LineMotion,
-            CircleMotion,
-            PolylineMotion,
-            MinimumJerkMotion,
-            PaperMotion,
-        )
-    }
+MOTIONS = by_kind(
+    HoldMotion,
+    LineMotion,
+    CircleMotion,
+    PolylineMotion,
+    MinimumJerkMotion,
+    PaperMotion,
 )
 
 
@@ -263,8 +263,31 @@ class HoldReference:
         object.__setattr__(self, "duration", number(self.duration, "hold duration", 0.0, True))
 
 
+class _Ramp:
+    """What the two force ramps share: 0 N for ``settle`` [s], a ramp at ``rate`` [N/s] to
+    ``target`` [N], held for ``hold`` [s]."""
+
+    kind: ClassVar[str]
+    target: float
+    rate: float
+    settle: float
+    hold: float
+
+    @property
+    def duration(self) -> float:
+        """Settle, ramp and hold [s]."""
+        return self.settle + abs(self.target) / self.rate + self.hold
+
+
+def _check_ramp(ramp: _Ramp) -> None:
+    for key, low, strict in (("target", -math.inf, False), ("rate", 0.0, True),
+                             ("settle", 0.0, False), ("hold", 0.0, False)):  # fmt: skip
+        value = number(getattr(ramp, key), f"{ramp.kind} {key}", low, strict)
+        object.__setattr__(ramp, key, value)
+
+
 @dataclass(frozen=True)
-class NodeForceRamp:
+class NodeForceRamp(_Ramp):
     """Node ``node`` pushes along ``axis``: 0 N for ``settle`` [s], then a ramp at ``rate``
     [N/s] to ``target`` [N], held for ``hold`` [s]; its position reference is its start."""
 
@@ -279,18 +302,11 @@ class NodeForceRamp:
     def __post_init__(self) -> None:
         object.__setattr__(self, "node", name(self.node, "node_force_ramp node"))
         object.__setattr__(self, "axis", axis(self.axis, "node_force_ramp axis"))
-        object.__setattr__(self, "target", number(self.target, "node_force_ramp target"))
-        object.__setattr__(self, "rate", number(self.rate, "node_force_ramp rate", 0.0, True))
-        object.__setattr__(self, "settle", number(self.settle, "node_force_ramp settle", 0.0))
-        object.__setattr__(self, "hold", number(self.hold, "node_force_ramp hold", 0.0))
-
-    @property
-    def duration(self) -> float:
-        return self.settle + abs(self.target) / self.rate + self.hold
+        _check_ramp(self)
 
 
 @dataclass(frozen=True)
-class MemberForceRamp:
+class MemberForceRamp(_Ramp):
     """Member ``member`` holds for ``settle`` [s], then its force set point ramps at ``rate``
     [N/s] from what its load cell reads to that plus ``target`` [N], held for ``hold`` [s]."""
 
@@ -303,14 +319,7 @@ class MemberForceRamp:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "member", name(self.member, "member_force_ramp member"))
-        object.__setattr__(self, "target", number(self.target, "member_force_ramp target"))
-        object.__setattr__(self, "rate", number(self.rate, "member_force_ramp rate", 0.0, True))
-        object.__setattr__(self, "settle", number(self.settle, "member_force_ramp settle", 0.0))
-        object.__setattr__(self, "hold", number(self.hold, "member_force_ramp hold", 0.0))
-
-    @property
-    def duration(self) -> float:
-        return self.settle + abs(self.target) / self.rate + self.hold
+        _check_ramp(self)
 
 
 @dataclass(frozen=True)
@@ -395,18 +404,13 @@ class GraspSequence:
 TaskReferenceSpec = (
     HoldReference | NodeForceRamp | MemberForceRamp | NodeMotion | GraspMotion | GraspSequence
 )
-REFERENCES: Mapping[str, type] = MappingProxyType(
-    {
-        c.kind: c
-        for c in (
-            HoldReference,
-            NodeForceRamp,
-            MemberForceRamp,
-            NodeMotion,
-            GraspMotion,
-            GraspSequence,
-        )
-    }
+REFERENCES = by_kind(
+    HoldReference,
+    NodeForceRamp,
+    MemberForceRamp,
+    NodeMotion,
+    GraspMotion,
+    GraspSequence,
 )
 
 
