@@ -160,8 +160,11 @@ def test_a_burst_of_link_loss_on_the_twin_is_a_fault_only_past_the_link_timeout(
     result = run_task(task_from_dict(data), "sim")
     assert result.ok != faulted
     if faulted:
-        assert {f.kind for f in result.faults} == {"link_loss"}
-        assert len(result.faults) == 6  # every module of the tetrahedron, reported once each
+        lost = [f for f in result.faults if f.kind == "link_loss"]
+        assert result.faults[: len(lost)] == lost  # first: every module's link, once each
+        assert len(lost) == 6
+        # the modules' watchdogs held them meanwhile; their status arrives when the link is back
+        assert {f.kind for f in result.faults} <= {"link_loss", "watchdog"}
         first = min(f.time for f in result.faults) - 2.0
         assert LINK_TIMEOUT < first <= LINK_TIMEOUT + 0.06  # plus up to a report and a tick
 

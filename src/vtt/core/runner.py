@@ -17,7 +17,14 @@ from typing import Any, Protocol
 from vtt.core.backend import Backend
 from vtt.core.recorder import Column, Recorder, Recording, RowSink, diagnostics_columns
 from vtt.core.signals import Command, Diagnostics, ModuleSettings, Observation
-from vtt.errors import BackendError, RecordingError
+from vtt.core.supervisor import SUPERVISOR_COLUMNS, Supervisor, hold_command
+from vtt.errors import (
+    BackendError,
+    DivergenceError,
+    ModuleTimeout,
+    RecordingError,
+    SimulationError,
+)
 
 #: Relative slack when checking that the control period is a whole multiple of the step.
 MULTIPLE_TOL = 1e-9
@@ -116,6 +123,7 @@ def run(
     metadata: Mapping[str, Any] | None = None,
     on_tick: Callable[[float, Observation, Command], bool | None] | None = None,
     sinks: Sequence[RowSink] = (),
+    supervisor: Supervisor | None = None,
 ) -> Recording:
     """Run ``controller`` on ``backend`` for ``duration`` [s] at ``control_period`` [s].
 
@@ -124,13 +132,20 @@ def run(
     ``on_tick`` may return True to stop the run early (e.g. a dropped object);
     ``sinks`` get every row as it is recorded (a streaming log). Whatever happens,
     the modules are put in hold at the end.
+
+    With a ``supervisor`` (:mod:`vtt.core.supervisor`), each tick's observation and
+    command are checked before the command is written: on a fault every module is
+    put in hold at once and held to the end (policy ``hold``) or the run ends
+    (``stop``, ``abort``); a module timeout or a failing ``advance`` (divergence)
+    is recorded as a fault and ends the run with its recording, instead of raising.
+    Its two columns (``supervisor_held``, ``supervisor_faults``) are recorded.
     """
     check_period(control_period, backend.timestep)
     settings = controller.module_settings()
     if settings.given():
         backend.configure(settings)
     template = controller.diagnostics_template()
-    columns = run_columns(controller, backend)
+    columns = run_columns(controller, backend) + (SUPERVISOR_COLUMNS if supervisor else ())
     ticks = int(round(duration / control_period))
     recorder = Recorder(columns, ticks)
     meta = dict(metadata or {}, control_period=control_period)
@@ -138,26 +153,53 @@ def run(
     outputs: list[RowSink] = [recorder, *sinks]
     opened: list[RowSink] = []
     start = backend.time
+    held = False
     try:
         for sink in outputs:
             sink.open(columns, meta)
             opened.append(sink)
         for _ in range(ticks):
-            obs = backend.read()
             t = backend.time - start
-            cmd = controller.step(obs, reference(t), control_period)
+            try:
+                obs = backend.read()
+            except ModuleTimeout as exc:
+                if supervisor is None:
+                    raise
+                supervisor.backend_failed(t, "module_timeout", exc)
+                break
+            if held:
+                cmd = hold_command(members, template)
+            else:
+                cmd = controller.step(obs, reference(t), control_period)
             if type(cmd.diagnostics) is not type(template):
                 raise RecordingError(
                     f"the controller gave {type(cmd.diagnostics).__name__} diagnostics, "
                     f"declared {type(template).__name__}"
                 )
+            extra = backend.record()
+            if supervisor is not None:
+                new = supervisor.check(t, obs, None if held else cmd)
+                if new and not held:
+                    held = True
+                    backend.stop()
+                    cmd = hold_command(members, template)
+                extra = {**extra, "supervisor_held": held, "supervisor_faults": len(new)}
             backend.write(cmd.members)
-            row = _row(t, obs, cmd, members, backend.record())
+            row = _row(t, obs, cmd, members, extra)
             for sink in outputs:
                 sink.write(row)
+            if supervisor is not None and held and supervisor.policy != "hold":
+                break
             if on_tick is not None and on_tick(t, obs, cmd):
                 break
-            backend.advance(control_period)
+            try:
+                backend.advance(control_period)
+            except (SimulationError, BackendError) as exc:
+                if supervisor is None:
+                    raise
+                kind = "divergence" if isinstance(exc, DivergenceError) else "backend_error"
+                supervisor.backend_failed(t, kind, exc)
+                break
     finally:
         try:
             backend.stop()

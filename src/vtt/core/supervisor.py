@@ -23,9 +23,11 @@ that state frame (docs/faults.md).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from vtt.core.signals import Command, Observation
+from vtt.core.recorder import Column
+from vtt.core.signals import Command, Diagnostics, MemberCommand, Observation
 from vtt.truss.model import Truss
 from vttmod.modes import (
     STATUS_LENGTH_RANGE,
@@ -56,6 +58,19 @@ FORCE_MARGIN = 0.5
 #: periods of 20 ms, so the link model's random single losses (a few percent) do not
 #: trigger it, and a dead module is seen in a quarter of a second.
 LINK_TIMEOUT = 0.25
+
+
+#: The supervisor's columns, recorded on every tick beside the run's.
+SUPERVISOR_COLUMNS = (
+    Column("supervisor_held", (), "bool", "", "the supervisor holds every module"),
+    Column("supervisor_faults", (), "int64", "", "faults the supervisor saw in this tick"),
+)
+
+
+def hold_command(members: tuple[str, ...], diagnostics: Diagnostics) -> Command:
+    """Every module in hold (DESIGN.md's hold: hold mode, PWM 0), with ``diagnostics``
+    (the controller's template: nothing computed)."""
+    return Command({m: MemberCommand.hold() for m in members}, (), True, diagnostics)
 
 
 @dataclass(frozen=True)
@@ -100,12 +115,14 @@ class Supervisor:
         truss: The truss (members' strokes and force limits).
         policy: ``hold``, ``stop`` or ``abort``.
         rejection_ticks: Rejected ticks in a row that make a fault.
+        on_fault: Called with each new fault as it is seen (printing, logging).
         faults: Every fault seen, in order.
     """
 
     truss: Truss
     policy: str = "hold"
     rejection_ticks: int = 3
+    on_fault: Callable[[FaultEvent], None] | None = None
     faults: list[FaultEvent] = field(default_factory=list)
     _seen: set[tuple[str, str | None]] = field(default_factory=set, repr=False)
     _rejected: int = 0
@@ -123,6 +140,8 @@ class Supervisor:
         self._seen.add((kind, member))
         event = FaultEvent(t, kind, member, detail, self.policy)
         self.faults.append(event)
+        if self.on_fault is not None:
+            self.on_fault(event)
         return event
 
     def check(

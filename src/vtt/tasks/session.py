@@ -14,7 +14,7 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, TextIO
@@ -25,12 +25,11 @@ from vtt.backends.factory import ScriptedTwin, robot_backend
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
-from vtt.core.recorder import Column, Recorder, Recording
+from vtt.core.recorder import Column, Recording
 from vtt.core.runlog import LogLayout, RunLog
-from vtt.core.runner import _row, check_period, run_columns
-from vtt.core.signals import Command, Diagnostics, MemberCommand
+from vtt.core.runner import run
+from vtt.core.signals import Command, Observation
 from vtt.core.supervisor import FaultEvent, Supervisor
-from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
 from vtt.experiments.backends import BACKENDS, BackendFactory
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import Scene
@@ -42,6 +41,9 @@ from vtt.tasks.spec import GraspMotion, GraspSequence, MemberForceRamp, NodeForc
 #: A carried object is held while its centre stays this close to the grasp midpoint
 #: [m]: a quarter of the paper's 20 cm cube (the grasp experiment's threshold).
 HELD_DISTANCE = 0.05
+
+#: The ROS 2 type of the supervisor's faults on ``/diagnostics``.
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 #: Wall time between progress lines [s].
 PROGRESS_PERIOD = 1.0
@@ -115,17 +117,6 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-#: The supervisor's columns, recorded on every tick beside the run's.
-SUPERVISOR_COLUMNS = (
-    Column("supervisor_held", (), "bool", "", "the supervisor holds every module"),
-    Column("supervisor_faults", (), "int64", "", "faults the supervisor saw in this tick"),
-)
-
-
-def _hold_command(members: tuple[str, ...], diagnostics: Diagnostics) -> Command:
-    return Command({m: MemberCommand.hold() for m in members}, (), True, diagnostics)
-
-
 def make_backend(kind: str, scene: Scene, params: SimParams, seed: int, port: str | None):
     """The backend ``kind``: ``sim``, ``emulator`` (:class:`BackendFactory`) or a robot file."""
     if kind in BACKENDS:
@@ -143,6 +134,22 @@ def _controller(task: Task, the_plan: Plan, truss):
     if task.controller.name == "length" and isinstance(ref, (GraspMotion, GraspSequence)):
         options["grasp_nodes"] = tuple(ref.nodes)
     return make_controller(task.controller.name, truss, config, **options)
+
+
+class _LogWithResult:
+    """The run's MCAP log as the runner's sink, closed with the run's result (its faults)."""
+
+    def __init__(self, log: RunLog, supervisor: Supervisor) -> None:
+        self.log, self.supervisor = log, supervisor
+
+    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
+        self.log.open(columns, metadata)
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self.log.write(row)
+
+    def close(self) -> None:
+        self.log.close({"faults": [f.to_json() for f in self.supervisor.faults]})
 
 
 def run_task(
@@ -165,27 +172,12 @@ def run_task(
     params = twin_params(task)
     scene = task_scene(task, truss, params)
     controller = _controller(task, the_plan, truss)
-    robot = make_backend(backend, scene, params, task.twin.seed, port)
     stop = stop or StopRequest()
-    supervisor = Supervisor(truss, task.supervisor.policy, task.supervisor.rejection_ticks)
-    twin = ScriptedTwin(robot)
     events = list(the_plan.events)
     faults = list(task.faults)
-    members = robot.member_names
-    period = CONTROL_PERIOD
-    columns = run_columns(controller, robot) + SUPERVISOR_COLUMNS
-    recorder = Recorder(columns, int(round(run_time / period)))
-    metadata = {"task": task.name, "backend": backend, "control_period": period}
-    recorder.open(columns, metadata)
     stream = _open_log(log, truss, task)
-    if stream is not None:
-        stream.open(columns, metadata)
-    template = controller.diagnostics_template()
     wall_start = time.perf_counter()
     last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
-    start = robot.time
-    t = 0.0
-    held = False
 
     def show(t: float) -> float:
         """The progress line: simulated and wall time; returns the wall clock."""
@@ -200,95 +192,69 @@ def run_task(
             )
         return now
 
-    def tripped(new: list[FaultEvent]) -> None:
-        for event in new:
-            if progress is not None:
-                print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
-            if on_fault is not None:
-                on_fault(event)
-            if stream is not None:
-                stream.publish(
-                    "/diagnostics",
-                    "diagnostic_msgs/msg/DiagnosticArray",
-                    event.time,
-                    supervisor_diagnostics(event),
-                )
+    def tripped(event: FaultEvent) -> None:
+        if progress is not None:
+            print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
+        if stream is not None:
+            diagnostics = supervisor_diagnostics(event)
+            stream.publish("/diagnostics", DIAGNOSTICS_TYPE, event.time, diagnostics)
+        if on_fault is not None:
+            on_fault(event)
 
+    supervisor = Supervisor(
+        truss, task.supervisor.policy, task.supervisor.rejection_ticks, on_fault=tripped
+    )
+    robot = make_backend(backend, scene, params, task.twin.seed, port)
+    twin = ScriptedTwin(robot)
+
+    def on_tick(t: float, observation: Observation, command: Command) -> bool:
+        """Scene events and scripted faults due by ``t`` [s], the progress line, a stop."""
+        nonlocal last_progress
+        while events and events[0].time <= t + 1e-9:
+            robot.scene.remove_object(events.pop(0).remove)
+        while faults and faults[0].at <= t + 1e-9:
+            fault = faults.pop(0)
+            twin.apply_fault(fault.kind, fault.member, t, fault.duration)
+        twin.update(t)
+        if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
+            last_progress = show(t)
+        return stop.requested
+
+    metadata = {"task": task.name, "backend": backend}
+    sinks = [_LogWithResult(stream, supervisor)] if stream is not None else []
+    start = robot.time
     try:
-        check_period(period, robot.timestep)
-        settings = controller.module_settings()
-        if settings.given():
-            robot.configure(settings)
-        for _ in range(int(round(run_time / period))):
-            if stop.requested:
-                break
-            t = robot.time - start
-            while events and events[0].time <= t + 1e-9:
-                robot.scene.remove_object(events.pop(0).remove)
-            while faults and faults[0].at <= t + 1e-9:
-                fault = faults.pop(0)
-                twin.apply_fault(fault.kind, fault.member, t, fault.duration)
-            twin.update(t)
-            try:
-                observation = robot.read()
-            except ModuleTimeout as exc:
-                tripped([e for e in [supervisor.backend_failed(t, "module_timeout", exc)] if e])
-                break
-            command = (
-                _hold_command(members, template)
-                if held
-                else controller.step(observation, the_plan.reference(t), period)
-            )
-            new = supervisor.check(t, observation, None if held else command)
-            if new:
-                tripped(new)
-                if not held:
-                    held = True
-                    robot.stop()
-                    command = _hold_command(members, template)
-            robot.write(command.members)
-            extra = {**robot.record(), "supervisor_held": held, "supervisor_faults": len(new)}
-            row = _row(t, observation, command, members, extra)
-            recorder.write(row)
-            if stream is not None:
-                stream.write(row)
-            if held and supervisor.policy in ("stop", "abort"):
-                break
-            if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
-                last_progress = show(t)
-            try:
-                robot.advance(period)
-            except DivergenceError as exc:
-                tripped([e for e in [supervisor.backend_failed(t, "divergence", exc)] if e])
-                break
-            except (SimulationError, BackendError) as exc:
-                tripped([e for e in [supervisor.backend_failed(t, "backend_error", exc)] if e])
-                break
-        t = robot.time - start
+        recording = run(
+            controller,
+            robot,
+            the_plan.reference,
+            run_time,
+            CONTROL_PERIOD,
+            metadata,
+            on_tick,
+            sinks,
+            supervisor,
+        )
+        t = float(robot.time - start)
     finally:
-        try:
-            robot.stop()
-        finally:
-            robot.close()
-            faults_json = [f.to_json() for f in supervisor.faults]
-            recorder.metadata["faults"] = faults_json
-            recording = recorder.recording(members)
-            path = None
-            if stream is not None:
-                stream.close({"faults": faults_json})
-                path = stream.path
-            elif log is not None:
-                path = recording.save(log)
+        robot.close()
+    faults_json = [f.to_json() for f in supervisor.faults]
+    recording.metadata["faults"] = faults_json
+    path = None
+    if stream is not None:
+        path = stream.path
+    elif log is not None:
+        path = recording.save(log)
     show(t)
     if progress is not None:
         print(file=progress, flush=True)
     metrics = task_metrics(task, the_plan, truss, recording)
-    completed = not stop.requested and t >= run_time - 0.5 * period
+    completed = not stop.requested and t >= run_time - 0.5 * CONTROL_PERIOD
     return RunResult(
         task.name,
         backend,
         completed and not supervisor.faults,
-        round(float(t), 9),
+        round(t, 9),
         time.perf_counter() - wall_start,
         list(supervisor.faults),
         path,
