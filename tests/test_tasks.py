@@ -223,3 +223,28 @@ def test_the_library_grasp_task_is_the_paper_experiment_s_trial(trajectory):
             assert np.allclose(a.positions[n], b.positions[n], atol=1e-12)
             assert np.allclose(a.forces[n], b.forces[n], atol=1e-12)
             assert np.allclose(a.velocities[n], b.velocities[n], atol=1e-12)
+
+
+def test_a_robot_whose_lengths_were_never_zeroed_is_refused_before_it_starts():
+    from vtt.core.signals import ModuleState, Observation
+    from vtt.tasks.preflight import START_LENGTH_TOLERANCE, check_start
+
+    task = find_task("tetrahedron_push_z")
+    truss = task_truss(task)
+    lengths = lengths_from_positions(truss)
+
+    def observation(changes):
+        states = {
+            m: ModuleState(float(v), 0.0) for m, v in zip(truss.member_names, lengths, strict=True)
+        }
+        states.update(changes)
+        return Observation(0.0, states)
+
+    near = lengths[truss.member_index("m13")] + 0.9 * START_LENGTH_TOLERANCE
+    check_start(task, truss, observation({"m13": ModuleState(float(near), 0.0)}))
+    with pytest.raises(PreflightError, match=r"member 'm13' reads 0.600 m but the task starts at"):
+        check_start(task, truss, observation({"m13": ModuleState(0.6, 0.0)}))  # l_min: not zeroed
+    states = observation({}).modules
+    del states["m01"]
+    with pytest.raises(PreflightError, match="module m01 sends no state"):
+        check_start(task, truss, Observation(0.0, states))

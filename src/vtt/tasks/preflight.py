@@ -16,6 +16,9 @@ the first failure:
 5. the member forces eq. (5) gives for the force set points stay inside the
    member force limits;
 6. scripted faults fall inside the run.
+
+Once the backend is up, :func:`check_start` refuses to start when the modules'
+lengths are not the task's start pose (lengths never zeroed, a module missing).
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ import numpy as np
 
 from vtt.control.config import ControllerConfig
 from vtt.control.registry import CONTROLLERS
+from vtt.core.signals import Observation
 from vtt.errors import ControlError, VttError
 from vtt.tasks.references import Plan, plan
 from vtt.tasks.spec import (
@@ -290,6 +294,35 @@ def _check_reference(
             if math.isfinite(bound) and bound:
                 ratio = max(ratio, float(f / bound))
     return len(times), margin, ratio
+
+
+#: The measured lengths must match the task's start pose this closely before it runs [m]:
+#: an assembled robot stands within a couple of centimetres of its truss file's pose,
+#: while a module whose length was never zeroed reads its stroke's end, tens of cm off.
+START_LENGTH_TOLERANCE = 0.02
+
+
+def check_start(task: Task, truss: Truss, observation: Observation) -> None:
+    """Refuse to start when the modules' lengths are not the task's start pose (a robot
+    whose lengths were never zeroed reads ``l_min``), or a module sends no state."""
+    expected = lengths_from_positions(truss)
+    worst, name = 0.0, ""
+    for m, length in zip(truss.member_names, expected.tolist(), strict=True):
+        state = observation.modules.get(m)
+        if state is None:
+            raise _fail(task, f"module {m} sends no state; is it powered and joined?")
+        off = abs(state.length - length) if math.isfinite(state.length) else math.inf
+        if off > worst:
+            worst, name = off, m
+    if worst > START_LENGTH_TOLERANCE:
+        measured = observation.modules[name].length
+        raise _fail(
+            task,
+            f"member '{name}' reads {measured:.3f} m but the task starts at "
+            f"{expected[truss.member_index(name)]:.3f} m ({worst * 100:.1f} cm off, more than "
+            f"{START_LENGTH_TOLERANCE * 100:g} cm): zero the lengths from the measured pose, or "
+            "give the truss file the robot's pose",
+        )
 
 
 def preflight(task: Task, truss: Truss | None = None) -> PreflightReport:

@@ -33,7 +33,13 @@ from vtt.core.supervisor import FaultEvent, Supervisor
 from vtt.experiments.backends import BACKENDS, BackendFactory
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import Scene
-from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
+from vtt.tasks.preflight import (
+    check_start,
+    controller_config,
+    preflight,
+    run_duration,
+    task_truss,
+)
 from vtt.tasks.references import Plan, plan
 from vtt.tasks.scene import task_scene, twin_params
 from vtt.tasks.spec import GraspMotion, GraspSequence, MemberForceRamp, NodeForceRamp, Task
@@ -224,6 +230,7 @@ def run_task(
     sinks = [_LogWithResult(stream, supervisor)] if stream is not None else []
     start = robot.time
     try:
+        check_start(task, truss, robot.read())
         recording = run(
             controller,
             robot,
