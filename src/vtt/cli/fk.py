@@ -49,9 +49,10 @@ def cmd_fk(args: argparse.Namespace) -> None:
         free = truss.free_dofs.reshape(-1, 3)
         guess += args.perturb * rng.standard_normal(guess.shape) * free
     result = forward_kinematics(truss, lengths, guess=guess)
+    positions = {n: vec(p) for n, p in zip(truss.node_names, result.positions, strict=True)}
     data = {
         "name": truss.name,
-        "positions": {n: vec(p) for n, p in zip(truss.node_names, result.positions, strict=True)},
+        "positions": positions,
         "residual": float(result.residual),
         "iterations": int(result.iterations),
     }
@@ -62,7 +63,7 @@ def cmd_fk(args: argparse.Namespace) -> None:
         f"{truss.name}: {data['iterations']} iterations, RMS length residual "
         f"{data['residual']:.3g} m"
     )
-    for name, (x, y, z) in data["positions"].items():
+    for name, (x, y, z) in positions.items():
         print(f"    {name:>8}  ({x:9.6f}, {y:9.6f}, {z:9.6f}) m")
 
 

@@ -52,7 +52,7 @@ def commanded_node_force(
     desired_force: np.ndarray,
     desired_position: np.ndarray,
     current_position: np.ndarray,
-    k_pos: np.ndarray,
+    k_pos: np.ndarray | float,
 ) -> np.ndarray:
     """Eq. (6) of the paper: F_cmd = F_des + k_pos (P_des − P_curr) [N].
 
@@ -60,12 +60,12 @@ def commanded_node_force(
         desired_force: F_des, the force the node should apply to its environment [N].
         desired_position: P_des [m].
         current_position: P_curr [m].
-        k_pos: Stiffness gain, 3×3 [N/m].
+        k_pos: Stiffness gain, 3×3 (or a scalar) [N/m].
 
     Each argument but ``k_pos`` is one node's 3-vector or a stack of them, (n, 3).
     """
     error = np.asarray(desired_position, float) - np.asarray(current_position, float)
-    return np.asarray(desired_force, float) + np.dot(error, k_pos.T)  # k_pos @ error, each row
+    return np.asarray(desired_force, float) + np.dot(error, np.transpose(k_pos))  # k_pos @ error
 
 
 def scale_into_limits(forces: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, float]:

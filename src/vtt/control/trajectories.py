@@ -22,7 +22,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -147,7 +147,12 @@ class Trajectory(ABC):
 # --- time profiles: s(tau) on tau in [0, 1] with s(0) = 0, s(1) = 1 -------------------------
 
 
-def minimum_jerk_profile(tau: np.ndarray, order: int) -> np.ndarray:
+#: Normalised time of a profile: one time (a float) or many (an array); a profile gives
+#: the same kind back.
+Times = TypeVar("Times", float, np.ndarray)
+
+
+def minimum_jerk_profile(tau: Times, order: int) -> Times:
     """The quintic minimum-jerk profile ``s = 10 tau^3 - 15 tau^4 + 6 tau^5`` or a derivative.
 
     Zero velocity and acceleration at both ends (Flash & Hogan, 1985); peak
@@ -160,14 +165,14 @@ def minimum_jerk_profile(tau: np.ndarray, order: int) -> np.ndarray:
     return 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau)
 
 
-def linear_profile(tau: np.ndarray, order: int) -> np.ndarray:
+def linear_profile(tau: Times, order: int) -> Times:
     """Constant speed ``s = tau`` (jumps in velocity at both ends)."""
     if order == 0:
         return tau + 0.0  # a copy, of an array or a number
     return 0.0 * tau + (1.0 if order == 1 else 0.0)
 
 
-def cruise_profile(tau: np.ndarray, order: int, ramp_fraction: float) -> np.ndarray:
+def cruise_profile(tau: Times, order: int, ramp_fraction: float) -> Times:
     """Constant speed with raised-cosine speed ramps over ``ramp_fraction`` at each end.
 
     The speed is ``V (1 - cos(pi tau / rho)) / 2`` on ``[0, rho]``, ``V`` in the
@@ -323,7 +328,7 @@ class _Segment(Trajectory):
 
     @staticmethod
     @abstractmethod
-    def _profile(tau: np.ndarray, order: int) -> np.ndarray: ...
+    def _profile(tau: Times, order: int) -> Times: ...
 
     def _derivative(self, t: np.ndarray, order: int) -> np.ndarray:
         s = self._profile(t / self.duration, order) / self.duration**order

@@ -142,7 +142,8 @@ class Recording:
                 "columns": [c.to_json() for c in self.columns],
             }
         )
-        np.savez_compressed(path, __header__=np.array(header), **self.signals)
+        arrays: dict[str, Any] = {"__header__": np.array(header), **self.signals}
+        np.savez_compressed(path, **arrays)
         return path
 
     @classmethod

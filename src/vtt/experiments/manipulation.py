@@ -446,7 +446,8 @@ def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tu
     out_dir = Path(out_dir)
     out: list[tuple[str, Path]] = []
     truss = scene().truss
-    nodes = tuple(truss.node_index(n) for n in GRASP_NODES[CONFIGURATION])
+    g1, g2 = GRASP_NODES[CONFIGURATION]
+    nodes = (truss.node_index(g1), truss.node_index(g2))
     for trajectory, number in (("xy_circle", 12), ("oblique_circle", 13)):
         for controller in ("paper", "vtt-plus"):
             r = plots.first_seed(results, controller, trajectory=trajectory)
@@ -621,15 +622,16 @@ def agreement(summary: dict) -> AgreementSection:
         return v if isinstance(v, (int, float)) and math.isfinite(v) else None
 
     rows = []
-    forces = {t: value(t, "rmse_force") for t in LINES}
-    if all(v is not None for v in forces.values()):
-        largest = max(forces, key=lambda t: forces[t] or 0.0)
+    measured = {t: value(t, "rmse_force") for t in LINES}
+    forces = {t: v for t, v in measured.items() if v is not None}
+    if len(forces) == len(LINES):
+        largest = max(forces, key=forces.__getitem__)
         rows.append(Agreement(
             "force RMSE largest on the y line (motion along the grasp axis): "
             "ours y over the larger of x, z",
             paper["y_line"]["rmse_force"]
             / max(paper["x_line"]["rmse_force"], paper["z_line"]["rmse_force"]),
-            forces["y_line"] / max(forces["x_line"], forces["z_line"]),  # type: ignore[operator]
+            forces["y_line"] / max(forces["x_line"], forces["z_line"]),
             largest == "y_line",
         ))  # fmt: skip
     for traj in ("yz_circle", "xz_circle", "oblique_circle"):

@@ -15,7 +15,7 @@ from typing import Any
 import yaml
 
 from vtt.errors import TrussError, TrussFileError
-from vtt.truss.model import Member, Node, Truss
+from vtt.truss.model import FREE, Member, Node, Truss
 from vtt.truss.parameters import MEMBER_AXIAL_STIFFNESS
 
 FORMAT = "vtt-truss/1"
@@ -53,7 +53,7 @@ def truss_from_dict(data: Any) -> Truss:
         if "position" not in entry:
             raise TrussFileError(f"node '{name}' has no 'position'")
         nodes.append(
-            Node(str(name), entry["position"], entry.get("mass", 0.0), entry.get("support"))
+            Node(str(name), entry["position"], entry.get("mass", 0.0), entry.get("support", FREE))
         )
     members = []
     for name, entry in _mapping(data["members"] or {}, "'members'").items():

@@ -199,7 +199,7 @@ class _FreeCoordinates(NamedTuple):
     entry is its member's unit vector along its row's axis, signed, or zero.
     """
 
-    index: np.ndarray
+    index: np.ndarray  # type: ignore[assignment]  # the field's name shadows tuple.index
     K: np.ndarray | sp.csr_matrix
     c0: np.ndarray
     template: np.ndarray  # the truss's positions, where the fixed coordinates come from
@@ -393,7 +393,7 @@ def solve_gram(
     if n == 0:
         return GramSolution(np.zeros(0), 0)
     if n <= DENSE_LIMIT:
-        dense = G.toarray() if sp.issparse(G) else np.asarray(G)
+        dense = sp.csr_matrix(G).toarray() if sp.issparse(G) else np.asarray(G)
         return _solve_dense_gram(dense, b, prove_nonsingular)
     G = sp.csr_matrix(G)
     y = _conjugate_gradient(G, b)

@@ -13,7 +13,7 @@ functions by ``python -m vtt.truss.library``; a test checks that they agree.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -47,18 +47,23 @@ def _member_name(a: str, b: str) -> str:
     return f"m_{a}_{b}"
 
 
+def _rounded(p: Sequence[float]) -> tuple[float, float, float]:
+    """A position rounded so the shipped files read cleanly (0.6, not 0.5999999999999999)."""
+    x, y, z = (round(float(c), 12) + 0.0 for c in p)
+    return (x, y, z)
+
+
 def _build(
     name: str,
-    positions: dict[str, Sequence[float]],
+    positions: Mapping[str, Sequence[float]],
     pinned: Iterable[str],
     edges: Iterable[tuple[str, str]],
 ) -> Truss:
     fixed = set(pinned)
     nodes = [
-        # Rounded so the shipped files read cleanly (0.6, not 0.5999999999999999).
         Node(
             n,
-            tuple(round(float(c), 12) + 0.0 for c in p),
+            _rounded(p),
             hw.NODE_MASS,
             PINNED if n in fixed else FREE,
         )

@@ -183,6 +183,25 @@ class Truss:
         "_load_array", "_length_limits", "_force_limits", "_stiffness", "_incidence",
         "_node_names", "_member_names",
     )  # fmt: skip
+    # The slots' types (set once in __init__ through object.__setattr__: Truss is immutable).
+    _name: str
+    _nodes: tuple[Node, ...]
+    _members: tuple[Member, ...]
+    _loads: dict[str, tuple[float, float, float]]
+    _node_index: dict[str, int]
+    _member_index: dict[str, int]
+    _positions: np.ndarray
+    _member_nodes: np.ndarray
+    _fixed: np.ndarray
+    _node_masses: np.ndarray
+    _member_masses: np.ndarray
+    _load_array: np.ndarray
+    _length_limits: np.ndarray
+    _force_limits: np.ndarray
+    _stiffness: np.ndarray
+    _incidence: tuple[tuple[int, ...], ...]
+    _node_names: tuple[str, ...]
+    _member_names: tuple[str, ...]
 
     def __init__(
         self,

@@ -75,7 +75,7 @@ class RigidityReport(NamedTuple):
 
 def members_between_supports(truss: Truss) -> np.ndarray:
     """Mask of the members whose two end nodes are both fully held, shape (M,)."""
-    held = truss.fixed.all(axis=1)
+    held = np.all(truss.fixed, axis=1)
     a, b = truss.member_nodes.T
     return held[a] & held[b]
 

@@ -352,14 +352,13 @@ def _stacked_pattern(truss: Truss, ks: Sequence[int]) -> _StackedPattern:
                 entries.append((3 * row + axis) * members.size + c)
                 near.append(c * width + 3 * k + axis)
                 far_entries.append(c * width + 3 * other + axis)
-    index = {"dtype": np.intp}
     return _StackedPattern(
         members,
-        np.array(node, **index),
-        np.array(far, **index),
-        np.array(entries, **index),
-        np.array(near, **index),
-        np.array(far_entries, **index),
+        np.array(node, dtype=np.intp),
+        np.array(far, dtype=np.intp),
+        np.array(entries, dtype=np.intp),
+        np.array(near, dtype=np.intp),
+        np.array(far_entries, dtype=np.intp),
     )
 
 
