@@ -34,6 +34,7 @@ needs only the scale to read it, whatever the module's zero.
 """
 
 from vttmod import protocol as p
+from vttmod.hardware import REPORT_PERIOD_MS
 from vttmod.modes import MODE_HOLD, STATUS_FAULTS
 from vttmod.module import MemberModule, ModuleConfig
 from vttmod.serial_link import BROADCAST_MAC
@@ -41,7 +42,6 @@ from vttmod.serial_link import BROADCAST_MAC
 FIRMWARE_VERSION = 0x0100
 HELLO_PERIOD_MS = 200  # hello repeat until welcomed [ms]
 REJOIN_MS = 1000  # joined but no valid host frame for this long: say hello again [ms]
-REPORT_PERIOD_MS = 20  # default state report period [ms]: 50 Hz, the host's control rate
 REST_TICKS = 50  # 0.5 s with an unchanged count after motion: store the restart config
 COUNTS_MIN = -(1 << 31)  # reported for a length that is not a number
 COUNTS_MAX = (1 << 31) - 1

@@ -26,6 +26,7 @@ never outputs NaN or a PWM outside [-1, 1]):
 
 import math
 
+from vttmod.hardware import LOOP_PERIOD_S
 from vttmod.modes import (
     MODE_FORCE,
     MODE_HOLD,
@@ -45,11 +46,6 @@ NAN = float("nan")
 # --- Default gains and loop period: the one place they are set. -------------------------------
 # The paper gives none of them; they are starting points to be recalibrated on the
 # test bench (they are parameters of MemberLoop and of the module's stored config).
-
-#: Module loop period [s]. 100 Hz: faster than the HX711 load cell's 80 Hz output
-#: rate, so every new force sample is used, and well within an ESP32's budget in
-#: MicroPython (a loop iteration is a few hundred microseconds).
-LOOP_PERIOD_S = 0.01
 
 #: Force loop proportional gain [PWM per N]. About 1 / (force range): a 100 N
 #: error asks for full PWM. The paper's forces span 10..200 N.

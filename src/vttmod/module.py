@@ -26,6 +26,7 @@ Safety rules, in the order :meth:`MemberModule.tick` applies them:
 
 import math
 
+from vttmod.hardware import FREE_SPEED, MEMBER_LENGTH_MAX, MEMBER_LENGTH_MIN
 from vttmod.member_loop import (
     DEAD_ZONE_BAND_N,
     DEAD_ZONE_PWM,
@@ -65,12 +66,11 @@ from vttmod.sensing import (
 
 INF = float("inf")
 NAN = float("nan")
-FREE_SPEED = 118.0 / 60.0 * 0.0254
 
 # (name, default, minimum, maximum, type). The defaults not taken from member_loop
 # or sensing are set here, with their reasoning:
-#  l_min, l_max: the member stroke of DESIGN.md's example (vtt.truss.parameters
-#    MEMBER_LENGTH_LIMITS); the host writes each member's own limits here.
+#  l_min, l_max: the member stroke (vttmod.hardware); the host writes each member's
+#    own limits here.
 #  force_limit: over-force fault threshold, above the 250 N compression the
 #    members are rated for (MEMBER_FORCE_LIMITS) so control overshoot does not trip it.
 #  length_margin: how far outside [l_min, l_max] the length may read before it is
@@ -80,13 +80,13 @@ FREE_SPEED = 118.0 / 60.0 * 0.0254
 #  length_offset: count 0 (power-up) reads l_min, a fully retracted member;
 #    zero_length() sets the real value.
 #  free_speed: extension rate at full PWM and no load [m/s], to turn the host's
-#    rate feed-forward into PWM: 118 RPM x 25.4 mm per revolution (the estimate of
-#    vtt.sim.actuator.SpiralZipperParams, which calibration refines).
+#    rate feed-forward into PWM (vttmod.hardware; the twin's actuator starts from the
+#    same values, which calibration refines).
 #  stuck_samples: 2 s at 100 Hz of an identical raw reading while driving; 0
 #    disables the check (for a noiseless simulated load cell).
 _FIELDS = (
-    ("l_min", 0.6, 0.0, INF, float),
-    ("l_max", 2.4, 0.0, INF, float),
+    ("l_min", MEMBER_LENGTH_MIN, 0.0, INF, float),
+    ("l_max", MEMBER_LENGTH_MAX, 0.0, INF, float),
     ("force_limit", 300.0, 0.0, INF, float),
     ("length_margin", 0.05, 0.0, INF, float),
     ("force_kp", FORCE_KP, 0.0, INF, float),

@@ -46,6 +46,7 @@ from vtt.core.signals import MemberCommand, ModuleSettings, ModuleState, Observa
 from vtt.errors import BackendError, ModuleTimeout, require
 from vttmod import protocol as p
 from vttmod import serial_link as s
+from vttmod.hardware import LOOP_PERIOD_S
 from vttmod.modes import STATUS_FAULTS
 from vttmod.module import ModuleConfig
 
@@ -124,7 +125,7 @@ class HardwareBackend(Backend):
             each must have a module in the robot file.
         state_timeout: Age of the latest state at which ``read`` gives up [s].
         discovery_timeout: How long to wait for every module to join [s].
-        timestep: The smallest control step [s] (the modules' report period).
+        timestep: The smallest control step [s] (the modules' loop period).
         clock: A :class:`Clock`; real time by default.
         baudrate: Of the serial port.
     """
@@ -138,7 +139,7 @@ class HardwareBackend(Backend):
         members: tuple[str, ...] | None = None,
         state_timeout: float = STATE_TIMEOUT,
         discovery_timeout: float = DISCOVERY_TIMEOUT,
-        timestep: float = 0.01,
+        timestep: float = LOOP_PERIOD_S,
         clock: Clock | None = None,
         baudrate: int = BAUDRATE,
     ) -> None:

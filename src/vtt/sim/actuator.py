@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vtt.sim.checks import SimulationParameterError, fraction, positive
+from vttmod.hardware import COLUMN_PITCH, MOTOR_NO_LOAD_RPM
 
 
 @dataclass(frozen=True)
@@ -88,10 +89,10 @@ class SpiralZipperParams:
             step-like low-force response of the paper.
     """
 
-    no_load_speed: float = 118.0
+    no_load_speed: float = MOTOR_NO_LOAD_RPM
     stall_torque: float = 7.8
     stall_current: float = 20.0
-    pitch: float = 0.0254
+    pitch: float = COLUMN_PITCH
     efficiency: float = 0.15
     breakaway_pwm: float = 0.25
     free_speed: float = field(init=False, repr=False)

@@ -37,7 +37,8 @@ from vtt.sim.scene import Scene
 from vtt.sim.scene_control import TwinSceneControl
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
 from vtt.sim.stability import DivergenceMonitor, check_timestep
-from vttmod.member_loop import DEAD_ZONE_PWM, LOOP_PERIOD_S
+from vttmod.hardware import LOOP_PERIOD_S, REPORT_PERIOD_MS
+from vttmod.member_loop import DEAD_ZONE_PWM
 from vttmod.modes import MODE_HOLD, STATUS_FAULTS
 from vttmod.module import MemberModule, ModuleConfig
 from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state
@@ -45,11 +46,8 @@ from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state
 #: Bytes on the air of one state frame (the wire protocol's own encoding), for airtime.
 STATE_FRAME_BYTES = HEADER_SIZE + len(encode_state(0, 0.0, 0.0, 0, 0, 0, 0)) + TAG_SIZE
 
-#: Period at which each module reports its state to the host [s]. The radio
-#: cannot carry a state frame from every module at the 100 Hz module rate
-#: (1200 frames/s for 12 modules is more airtime than ESP-NOW has at 1 Mbit/s),
-#: so modules report at the host's 50 Hz control rate.
-REPORT_PERIOD = 0.02
+#: Period at which each module reports its state to the host [s] (vttmod.hardware).
+REPORT_PERIOD = REPORT_PERIOD_MS / 1000.0
 
 
 def command_frame_bytes(modules: int) -> int:

@@ -2,8 +2,11 @@
 
 Each value lives here once, with its reasoning. The configuration library
 (``vtt.truss.library``) and the default :class:`~vtt.truss.model.Member` use
-them; the simulator's actuator and sensor parameters live in ``vtt.sim``.
+them; the simulator's actuator and sensor parameters live in ``vtt.sim``, the
+hardware facts the module logic shares in :mod:`vttmod.hardware`.
 """
+
+from vttmod.hardware import MEMBER_LENGTH_MAX, MEMBER_LENGTH_MIN
 
 #: Axial stiffness of a member: band column plus load-cell assembly [N/m].
 #: The paper gives none. A 1.27 mm nylon band wound into a column of a few cm
@@ -19,10 +22,8 @@ MEMBER_MASS = 1.5
 #: Mass of one node (passive spherical joint and its sphere) [kg]; DESIGN.md's example.
 NODE_MASS = 0.4
 
-#: Member stroke [min, max] [m]. The spiral zipper has a very large extension
-#: ratio; the housing sets the minimum. DESIGN.md's example range, which holds
-#: every workspace of the paper's experiments (see the configuration library).
-MEMBER_LENGTH_LIMITS = (0.6, 2.4)
+#: Member stroke [min, max] [m] (vttmod.hardware, with the module logic's defaults).
+MEMBER_LENGTH_LIMITS = (MEMBER_LENGTH_MIN, MEMBER_LENGTH_MAX)
 
 #: Allowed axial force [min, max] [N], positive in compression. The paper ramps
 #: a single member to 200 N in compression; the zipped band holds less in
