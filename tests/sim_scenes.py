@@ -13,7 +13,7 @@ def members(pairs, limits=(0.3, 2.4)):
 
 
 def tetrahedron() -> Truss:
-    """DESIGN.md's example: three pinned base nodes, a free apex n3."""
+    """docs/design.md's example: three pinned base nodes, a free apex n3."""
     nodes = [
         Node("n0", (0.0, 0.0, 0.0), NODE_MASS, "pinned"),
         Node("n1", (1.2, 0.0, 0.0), NODE_MASS, "pinned"),

@@ -84,7 +84,7 @@ def test_the_double_tetrahedron_reaches_every_paper_trajectory(name):
 
 def test_the_octahedron_reaches_the_two_box_transfer_workspace():
     # Object centre: from the top box of pile 1 (z 0.5) down to pile 2 (z 0.1),
-    # across 0.5 m in y, grasped along x (DESIGN.md experiment 4).
+    # across 0.5 m in y, grasped along x (docs/design.md experiment 4).
     truss = configuration("octahedron")
     g1, g2 = GRASP_NODES["octahedron"]
     p1, p2 = (np.asarray(truss.node(n).position) for n in (g1, g2))

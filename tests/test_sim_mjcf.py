@@ -95,7 +95,7 @@ def test_actuator_force_is_spring_minus_damper_and_positive_pushes_nodes_apart()
     np.testing.assert_allclose(data.sensordata[9], index.member_forces(data)[3])
 
     # A rest length 5 mm over the length: compression (lambda > 0) pushing the apex away
-    # from n0 along the member, as DESIGN.md's sign convention says.
+    # from n0 along the member, as docs/design.md's sign convention says.
     mujoco.mj_resetDataKeyframe(model, data, 0)
     data.act[index.member_actuators[3]] += 0.005
     model.opt.gravity[:] = 0.0

@@ -2,7 +2,7 @@
 
 MicroPython-compatible: plain classes and functions, only ``math``.
 
-Sign conventions (DESIGN.md): force ``lambda > 0`` is compression (the member
+Sign conventions (docs/design.md): force ``lambda > 0`` is compression (the member
 pushes its nodes apart); ``pwm > 0`` extends the actuator. Extending a member
 that pushes against its nodes raises its compression, so both loops have
 positive gains: more force (or length) wanted -> positive PWM.

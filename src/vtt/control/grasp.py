@@ -2,7 +2,7 @@
 
 Nodes g1 and g2 hold an object between them along the grasp axis ê, the unit
 vector from g1 to g2. F_k is the force node k applies to what it touches
-(DESIGN.md, eq. (4)); squeezing, g1 pushes the object along +ê and g2 along −ê.
+(docs/design.md, eq. (4)); squeezing, g1 pushes the object along +ê and g2 along −ê.
 
 Grasp force convention: the paper sets "the grasping force to 60 N, which means
 that each grasping node applies 30 N". The grasp force is therefore the *sum*
@@ -60,7 +60,7 @@ def grasp_force(f_g1: np.ndarray, f_g2: np.ndarray, axis: np.ndarray) -> np.ndar
     ``f_g1``, ``f_g2``: forces the nodes apply to the object [N], ``(..., 3)``;
     ``axis``: ê from g1 to g2, ``(3,)`` or ``(..., 3)``. Forces common to both
     nodes (carrying the object's weight, accelerating it) cancel. Each node
-    pushing with 30 N gives 60 N, the paper's reading. DESIGN.md's
+    pushing with 30 N gives 60 N, the paper's reading. docs/design.md's
     ``½ (F_g1·ê − F_g2·ê)`` is the per-node share, half of this.
     """
     axis = np.asarray(axis, dtype=float)

@@ -16,7 +16,7 @@ class Reference:
     Attributes:
         positions: P_des per controlled node [m], shape (3,).
         forces: F_des per controlled node [N]: the force the node should apply to
-            what it touches (DESIGN.md), e.g. the grasp squeeze.
+            what it touches (docs/design.md), e.g. the grasp squeeze.
         velocities: dP_des/dt per controlled node [m/s], for controllers that
             feed the trajectory's velocity forward (optional).
         lengths: Length set points [m] of members that are not force-controlled;

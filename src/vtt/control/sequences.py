@@ -372,7 +372,7 @@ def _phase_from_dict(entry: object, index: int) -> Phase:
 OCTAHEDRON_GRASP_FORCE = 12.0  # [N] the paper's grasp force for the 309 g boxes
 
 #: Times the paper's octahedron sequence does not state [s]. The whole run takes about
-#: 4 min 50 s (DESIGN.md; the paper's last snapshot, Fig. 16, is at 4:40); the stated moves
+#: 4 min 50 s (docs/design.md; the paper's last snapshot, Fig. 16, is at 4:40); the stated moves
 #: and the four 1.2 s force ramps (12 N at 10 N/s) take 170.3 s. The rest is chosen as:
 #: approach 30 s (from the start pose into the first grasp pose, under length control);
 #: return 70 s (back about 0.5 m in y and a few cm in z at the paper's 0.01 m/s);

@@ -121,7 +121,7 @@ GROUND_CLEARANCE = 0.01
 QUICK_TRAJECTORIES = ("xy_circle",)
 QUICK_MOTION_TIME = 4.0  # [s]
 
-#: The paper's Tables 1–2 (DESIGN.md): RMSE of x, y, z [m] and of the grasp force [N].
+#: The paper's Tables 1–2 (docs/design.md): RMSE of x, y, z [m] and of the grasp force [N].
 PAPER_RMSE: Mapping[str, Mapping[str, float]] = {
     "x_line": {"rmse_x": 0.0321, "rmse_y": 0.0049, "rmse_z": 0.0197, "rmse_force": 7.30},
     "y_line": {"rmse_x": 0.0143, "rmse_y": 0.0421, "rmse_z": 0.0295, "rmse_force": 13.87},

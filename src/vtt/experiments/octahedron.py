@@ -137,7 +137,7 @@ PLACE_Z_TOLERANCE = 0.01
 #: --quick: the approach (closing onto box 1) is shortened to this [s].
 QUICK_APPROACH_TIME = 2.0
 
-#: The paper's run: about 4 min 50 s (DESIGN.md).
+#: The paper's run: about 4 min 50 s (docs/design.md).
 PAPER_DURATION = 290.0
 
 #: Fig. 15's snapshot times (0:00, 1:13, 1:52, 3:31, 4:23, 4:40 of about 4:50)

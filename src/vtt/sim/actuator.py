@@ -6,7 +6,7 @@ quasi-static: the motor is taken to reach its speed within one module period
 (10 ms), as a small gear motor does when the load's inertia reaches it divided
 by the square of a ~51:1 ratio; acceleration transients are left out.
 
-Sign conventions (DESIGN.md): a positive rate extends the member; PWM
+Sign conventions (docs/design.md): a positive rate extends the member; PWM
 ``u > 0`` drives it to extend; the axial force is positive in compression,
 i.e. the load the actuator pushes against when it extends. A tension
 (negative) force is the load it pulls against when it retracts.

@@ -4,7 +4,7 @@ The model (MuJoCo 4):
 
 - Each node is a body at its start position carrying a sphere geom and a site at its
   centre. Its mass is the node mass plus half of each attached member's mass (a member's
-  mass lumped at its ends, as in W of DESIGN.md). A node translates on one slide joint
+  mass lumped at its ends, as in W of docs/design.md). A node translates on one slide joint
   per free world axis (three for a free node) and does not rotate: a free-spinning
   sphere would roll down a grasped pad, whereas the real node's housing is turned only
   by its members. A pinned node is fixed to the world (no joint). With
@@ -18,7 +18,7 @@ The model (MuJoCo 4):
   ``act`` is the rest length [m] (it integrates ``ctrl``, the extension rate [m/s],
   exactly: act += dt ctrl, clamped to the stroke), and the actuator force is
   k (act - l) - c l_dot [N]. A positive tendon force lengthens the tendon, so it pushes
-  the two nodes apart: the actuator force is the member force lambda of DESIGN.md
+  the two nodes apart: the actuator force is the member force lambda of docs/design.md
   (compression positive), what the member's load cell reads.
 - Tendon ``frictionloss`` stands in for the spherical joints' friction.
 - Node spheres collide only with boxes and the ground (contype 2 / conaffinity 1;

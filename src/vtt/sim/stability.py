@@ -33,7 +33,7 @@ _DIVERGENCE_WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
 def stiffness_matrix(scene: Scene) -> np.ndarray:
     """Member-spring stiffness K = Jᵀ diag(k) J of the start configuration, (3N, 3N) [N/m].
 
-    J is the rigidity matrix of DESIGN.md (row i: u_iᵀ at node a, -u_iᵀ at node b).
+    J is the rigidity matrix of docs/design.md (row i: u_iᵀ at node a, -u_iᵀ at node b).
     """
     truss = scene.truss
     P = truss.positions

@@ -1,4 +1,4 @@
-"""The truss file format, version 1 (DESIGN.md), in YAML or JSON.
+"""The truss file format, version 1 (docs/design.md), in YAML or JSON.
 
 An unbounded limit is written ``null`` (JSON has no infinity) and read back
 as ±inf; save → load gives an equal :class:`~vtt.truss.model.Truss`.
@@ -37,7 +37,7 @@ def _mapping(value: Any, where: str) -> Mapping[str, Any]:
 
 
 def truss_from_dict(data: Any) -> Truss:
-    """Build a :class:`Truss` from the parsed file structure of DESIGN.md."""
+    """Build a :class:`Truss` from the parsed file structure of docs/design.md."""
     data = _mapping(data, "the truss file")
     _check_keys(data, TOP_KEYS, "the truss file")
     fmt = data.get("format", FORMAT)
@@ -106,11 +106,11 @@ def truss_to_dict(truss: Truss) -> dict[str, Any]:
 
 
 class _FlowDict(dict):
-    """A mapping written on one line, like DESIGN.md's node and member entries."""
+    """A mapping written on one line, like docs/design.md's node and member entries."""
 
 
 class _FlowDumper(yaml.SafeDumper):
-    """Writes lists and node/member entries inline so files read like DESIGN.md's example."""
+    """Writes lists and node/member entries inline so files read like docs/design.md's example."""
 
 
 _FlowDumper.add_representer(

@@ -1,6 +1,6 @@
 """Kinematics of the truss: member lengths, the rigidity matrix, forward kinematics.
 
-Conventions (DESIGN.md): member ``i`` joins nodes ``a → b``,
+Conventions (docs/design.md): member ``i`` joins nodes ``a → b``,
 ``l_i = |p_a − p_b|``, ``u_i = (p_a − p_b) / l_i``; the rigidity matrix
 ``J ∈ R^{M×3N}`` has ``u_iᵀ`` in node a's columns of row ``i`` and ``−u_iᵀ`` in
 node b's, so that ``L̇ = J Ṗ``. Stacked vectors are node-major.

@@ -41,7 +41,7 @@ def _member(name: str, a: str, b: str) -> Member:
 
 
 def _member_name(a: str, b: str) -> str:
-    """'m03' for nodes n0–n3 (DESIGN.md's example), 'm_b0_g0' otherwise."""
+    """'m03' for nodes n0–n3 (docs/design.md's example), 'm_b0_g0' otherwise."""
     if a[0] == b[0] == "n" and len(a) == len(b) == 2:
         return f"m{a[1]}{b[1]}"
     return f"m_{a}_{b}"

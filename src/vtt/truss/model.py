@@ -1,6 +1,6 @@
 """The truss model: named nodes joined by named members, immutable and self-validating.
 
-Conventions (DESIGN.md): SI units, z up; node and member order is the order
+Conventions (docs/design.md): SI units, z up; node and member order is the order
 given (the stable index order of every stacked vector); member ``i`` joins
 nodes ``a`` and ``b`` in that order.
 """

@@ -15,11 +15,11 @@ from vttmod.hardware import MEMBER_LENGTH_MAX, MEMBER_LENGTH_MIN
 MEMBER_AXIAL_STIFFNESS = 2.0e4
 
 #: Mass of one member module [kg]: motor, ESP32, battery, load cell, band spool.
-#: Not given; DESIGN.md's example uses 1.5 kg, in line with a 118 RPM planetary
+#: Not given; docs/design.md's example uses 1.5 kg, in line with a 118 RPM planetary
 #: gear motor (~0.3 kg), a 2S battery, the band and the printed housing.
 MEMBER_MASS = 1.5
 
-#: Mass of one node (passive spherical joint and its sphere) [kg]; DESIGN.md's example.
+#: Mass of one node (passive spherical joint and its sphere) [kg]; docs/design.md's example.
 NODE_MASS = 0.4
 
 #: Member stroke [min, max] [m] (vttmod.hardware, with the module logic's defaults).
@@ -27,7 +27,7 @@ MEMBER_LENGTH_LIMITS = (MEMBER_LENGTH_MIN, MEMBER_LENGTH_MAX)
 
 #: Allowed axial force [min, max] [N], positive in compression. The paper ramps
 #: a single member to 200 N in compression; the zipped band holds less in
-#: tension. DESIGN.md's example values.
+#: tension. docs/design.md's example values.
 MEMBER_FORCE_LIMITS = (-150.0, 250.0)
 
 #: Standard gravity [m/s^2], world z up.

@@ -1,6 +1,6 @@
 """Statics of the truss: loads, node forces, member forces for wanted node forces, equilibrium.
 
-Conventions (DESIGN.md): member force ``λ_i > 0`` is compression (the member
+Conventions (docs/design.md): member force ``λ_i > 0`` is compression (the member
 pushes its nodes apart); the member forces on all nodes are ``Jᵀλ``; ``W`` is
 the external load other than contact; ``F = Jᵀλ + W`` is the force each node
 applies to what it touches; at equilibrium a free node has ``F_k = 0`` and a
