@@ -13,6 +13,7 @@ from vtt.experiments.common import (
     TrialSpec,
     TwinParams,
     calibrated_params,
+    calibrated_twin,
     experiment_module,
     scene_options,
 )
@@ -36,6 +37,7 @@ __all__ = [
     "TwinParams",
     "calibrate",
     "calibrated_params",
+    "calibrated_twin",
     "experiment_module",
     "report",
     "reproduce",

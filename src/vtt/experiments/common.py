@@ -31,10 +31,12 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
 
+from vtt.core.backend import Backend
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
 from vtt.sim.backend import SimParams
-from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP
+from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP, Scene
+from vtt.truss.model import Truss
 
 #: Experiment name -> module, imported only when needed so that a missing module
 #: leaves the others runnable.
@@ -316,6 +318,21 @@ def calibrated_params(path: Path = CALIBRATION_FILE) -> TwinParams:
     (the defaults when the file is absent). :func:`fitted_names` says which were fitted."""
     record = load_calibration(path)
     return params_with(record["fitted"] if record else {})
+
+
+def calibrated_twin(
+    world: Truss | Scene, seed: int = 0, make_backend: BackendFactory = SIM
+) -> Backend:
+    """The digital twin the report uses, for a truss or a scene: the fitted parameters of
+    ``calibration.json`` (:func:`calibrated_params`) in its plant and in its scene (joint
+    friction, timestep), every random process seeded by ``seed``. ``Scene(truss)`` with
+    ``SimBackend`` alone is the uncalibrated twin of the prior estimates."""
+    sim = calibrated_params()
+    if isinstance(world, Truss):
+        scene = Scene(world, **scene_options(sim))
+    else:
+        scene = replace(world, **scene_options(sim))
+    return make_backend(scene, sim, seed)
 
 
 def fitted_names(path: Path = CALIBRATION_FILE) -> tuple[str, ...]:
