@@ -4,8 +4,8 @@ host (:class:`~vtt.backends.bridge.HardwareBackend`, pyserial) -> pseudo-termina
 -> master firmware (:mod:`vttfw.master`) -> simulated ESP-NOW
 (:class:`vtt.sim.link.RadioLinks`, one link per direction and module) -> member
 firmware (:mod:`vttfw.member`, on :class:`vttfw.hw.MemberBoard`) -> stand-in
-``machine``/``espnow``/``network`` defined here -> simulated actuators and
-sensors (:class:`vtt.sim.backend.TrussPlant`).
+``machine``/``espnow``/``network`` (:mod:`vttfw.fake_hw`, the firmware tests' own)
+-> simulated actuators and sensors (:class:`vtt.sim.backend.TrussPlant`).
 
 Every part runs on one simulated clock, in one thread: the bridge's clock is
 :class:`EmulatorClock`, whose ``wait_until`` runs the robot up to the
@@ -37,7 +37,6 @@ import time
 import tty
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
-from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -51,7 +50,8 @@ from vtt.errors import BackendError
 from vtt.sim.backend import SimParams, TrussPlant, module_overrides
 from vtt.sim.link import RadioLinks
 from vtt.sim.scene import Scene
-from vttfw.hw import MEMBER_PINS, Clock, MasterBoard, MemberBoard
+from vttfw.fake_hw import FakeMachine, FakeRadio, HX711Chip
+from vttfw.hw import MASTER_PINS, MEMBER_PINS, Clock, MasterBoard, MemberBoard
 from vttfw.master import MasterFirmware
 from vttfw.member import MemberFirmware
 from vttmod.modes import STATUS_FAULTS
@@ -97,20 +97,19 @@ class _Flash:
 
 
 class _Electronics:
-    """One module's HX711, photointerrupter counter and motor driver on the plant's signals."""
+    """One module's HX711, photointerrupter counter and motor driver on the plant's signals:
+    the stand-in hardware of :mod:`vttfw.fake_hw` (the firmware tests' too), wired to the
+    twin. The board (pins, PWM) is new at each boot; the sensors are the plant's."""
 
     def __init__(self, emulator: Emulator, index: int) -> None:
         self.emulator = emulator
         self.index = index
         self.pins = MEMBER_PINS
-        self.levels: dict[int, int] = {}
-        self.duty = 0
         self.count_at_boot = 0
         self.load_fault: str | None = None
         self.stuck_value = 0
         self.extra_counts = 0
-        self._word = 0
-        self._bit = 0
+        self.board = FakeMachine()
 
     def raw_load(self) -> int:
         if self.load_fault == "stuck":
@@ -122,94 +121,23 @@ class _Electronics:
     def counts(self) -> int:
         return int(self.emulator.plant.sense()[1][self.index]) - self.count_at_boot
 
-    def pin(self, number: int, level: int | None) -> int | None:
-        if level is None:
-            if number == self.pins["hx711_dout"]:
-                return (self._word >> (23 - self._bit + 1)) & 1 if 0 < self._bit <= 24 else 0
-            return self.levels.get(number, 0)
-        self.levels[number] = level
-        if number == self.pins["hx711_sck"] and level:  # rising edge: next bit out
-            if self._bit == 0:
-                self._word = self.raw_load() & 0xFFFFFF
-            self._bit += 1
-            if self._bit > 24:  # the gain pulse; a new conversion is ready at once
-                self._bit = 0
-        return None
+    def boot(self) -> FakeMachine:
+        """A fresh board (a new program starts) with the load cell's HX711 on its pins and
+        the photointerrupters on its pulse counter."""
+        self.board = FakeMachine(encoder=self.counts)
+        pins = self.pins
+        HX711Chip(self.board, pins["hx711_dout"], pins["hx711_sck"], source=self.raw_load)
+        return self.board
+
+    def stop_motor(self) -> None:
+        """The power is cut: no drive whatever the program last set."""
+        self.board.reset()
 
     @property
     def pwm(self) -> float:
-        sign = 1.0 if self.levels.get(self.pins["motor_dir"], 0) else -1.0
-        return sign * self.duty / 65535.0
-
-    def machine(self) -> SimpleNamespace:
-        """A stand-in ``machine`` module wired to these electronics."""
-        electronics = self
-
-        class Pin:
-            IN, OUT, PULL_UP, IRQ_RISING, IRQ_FALLING = 1, 3, 1, 1, 2
-
-            def __init__(self, number, mode=1, pull=None, value=None):
-                self.number = number
-                if value is not None:
-                    electronics.pin(number, value)
-
-            def value(self, level=None):
-                return electronics.pin(self.number, level)
-
-        class PWM:
-            def __init__(self, pin, freq=0, duty_u16=0):
-                electronics.duty = duty_u16
-
-            def duty_u16(self, duty=None):
-                if duty is None:
-                    return electronics.duty
-                electronics.duty = int(duty)
-                return None
-
-        class Encoder:
-            def __init__(self, unit, phase_a, phase_b, phases=4):
-                pass
-
-            def value(self):
-                return electronics.counts()
-
-        return SimpleNamespace(Pin=Pin, PWM=PWM, Encoder=Encoder)
-
-
-class _Air:
-    """Stand-in ``espnow`` and ``network`` modules for one radio node."""
-
-    def __init__(self, emulator: Emulator, mac: bytes) -> None:
-        self.emulator = emulator
-        self.mac = mac
-        self.inbox: list[tuple[bytes, bytes]] = []
-        air = self
-
-        class ESPNow:
-            def active(self, flag=None):
-                return True
-
-            def add_peer(self, mac):
-                pass
-
-            def send(self, mac, msg, sync=True):
-                return air.emulator._radio_send(air.mac, bytes(mac), bytes(msg))
-
-            def irecv(self, timeout_ms=0):
-                return air.inbox.pop(0) if air.inbox else (None, None)
-
-        class WLAN:
-            def __init__(self, interface):
-                pass
-
-            def active(self, flag=None):
-                return True
-
-            def config(self, name):
-                return air.mac
-
-        self.espnow = SimpleNamespace(ESPNow=ESPNow)
-        self.network = SimpleNamespace(WLAN=WLAN, STA_IF=0)
+        direction = self.board.pins.get(self.pins["motor_dir"])
+        sign = 1.0 if direction is not None and direction.level else -1.0
+        return sign * self.board.duty(self.pins["motor_pwm"]) / 65535.0
 
 
 class _PtySerial:
@@ -256,7 +184,7 @@ class _Module:
         self.index = index
         self.mac = module_mac(index)
         self.electronics = _Electronics(emulator, index)
-        self.air = _Air(emulator, self.mac)
+        self.air = FakeRadio(self.mac, emulator._radio_send)
         self.flash = _Flash(settings)
         self.emulator = emulator
         self.powered = True
@@ -269,14 +197,13 @@ class _Module:
         if hasattr(self, "firmware"):
             self.electronics.count_at_boot += self.electronics.counts()
         board = MemberBoard(
-            machine=self.electronics.machine(),
+            machine=self.electronics.boot(),
             espnow=self.air.espnow,
             network=self.air.network,
             clock=Clock(emulator.now_ms),
             random=emulator.random_bytes,
         )
         board.config_file = self.flash
-        self.electronics.duty = 0
         self.air.inbox.clear()
         self.firmware = MemberFirmware(board, emulator.key)
 
@@ -330,7 +257,7 @@ class Emulator:
             }
             self.modules.append(_Module(self, i, settings))
         self._by_mac = {m.mac: m for m in self.modules}
-        self.master_air = _Air(self, MASTER_MAC)
+        self.master_air = FakeRadio(MASTER_MAC, self._radio_send)
         self._pty_master, self._pty_slave = os.openpty()
         tty.setraw(self._pty_slave)
         os.set_blocking(self._pty_master, False)
@@ -339,7 +266,7 @@ class Emulator:
         self._master_ms = 0
         self.master = MasterFirmware(
             MasterBoard(
-                machine=_button_machine(),
+                machine=_button_board(),
                 espnow=self.master_air.espnow,
                 network=self.master_air.network,
                 clock=Clock(lambda: self._master_ms),
@@ -461,7 +388,7 @@ class Emulator:
             module.boot()
         module.powered = on
         if not on:
-            module.electronics.duty = 0
+            module.electronics.stop_motor()
 
     def inject_serial(self, data: bytes) -> None:
         """Put raw ``data`` on the line from the master to the host (noise, test frames)."""
@@ -500,19 +427,11 @@ class Emulator:
                 pass
 
 
-def _button_machine() -> SimpleNamespace:
-    """A ``machine`` with only a stop button, never pressed."""
-
-    class Pin:
-        IN, OUT, PULL_UP = 1, 3, 1
-
-        def __init__(self, number, mode=1, pull=None, value=None):
-            pass
-
-        def value(self, level=None):
-            return 1
-
-    return SimpleNamespace(Pin=Pin)
+def _button_board() -> FakeMachine:
+    """The master's board: only a stop button, never pressed (the pull-up reads 1)."""
+    board = FakeMachine()
+    board.Pin(MASTER_PINS["stop_button"]).level = 1
+    return board
 
 
 class EmulatorClock:
