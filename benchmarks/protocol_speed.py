@@ -136,30 +136,32 @@ def main():
         "needed_per_s": needed,
         "headroom": min(encode, decode) / needed,
     }
-    if args.json:
-        print(json.dumps(result, indent=2))
-        return
-    print(
+    print(json.dumps(result, indent=2) if args.json else table(result))
+
+
+def table(result) -> str:
+    """The rates as a table, one frame a row, then the channel's load."""
+    header = (
         f"{'frame':<22}{'bytes':>6}{'enc+sign/s':>12}{'verify+dec/s':>14}{'needed/s':>10}"
         f"{'headroom':>10}{'air [us]':>10}{'channel':>9}"
     )
-    for row in result["frames"]:
-        print(
-            f"{row['frame']:<22}{row['bytes']:>6}{row['encode_per_s']:>12.0f}"
-            f"{row['decode_per_s']:>14.0f}{row['needed_per_s']:>10.0f}"
-            f"{row['headroom']:>9.0f}x{row['airtime_us']:>10.0f}"
-            f"{row['channel_share_1mbps']:>8.0%}"
-        )
+    rows = [
+        f"{row['frame']:<22}{row['bytes']:>6}{row['encode_per_s']:>12.0f}"
+        f"{row['decode_per_s']:>14.0f}{row['needed_per_s']:>10.0f}"
+        f"{row['headroom']:>9.0f}x{row['airtime_us']:>10.0f}{row['channel_share_1mbps']:>8.0%}"
+        for row in result["frames"]
+    ]
     s = result["serial"]
-    print(
+    serial = (
         f"{s['frame']:<22}{s['bytes']:>6}{s['encode_per_s']:>12.0f}{s['decode_per_s']:>14.0f}"
         f"{s['needed_per_s']:>10.0f}{s['headroom']:>9.0f}x"
     )
     total = sum(row["channel_share_1mbps"] for row in result["frames"])
-    print(
+    load = (
         f"radio channel at 1 Mbit/s, {CONTROL_RATE:.0f} Hz x {MODULES} modules: {total:.0%} "
         "(estimate; over 100% means the states need a higher PHY rate or a lower rate)"
     )
+    return "\n".join([header, *rows, serial, load])
 
 
 if __name__ == "__main__":

@@ -136,24 +136,25 @@ def main() -> None:
     )
     args = parser.parse_args()
     results = {name: measure(s, n, r, args.seconds, args.repeat) for name, s, n, r in scenes()}
-    if args.json:
-        print(json.dumps(results, indent=2))
-        return
-    print(
+    print(json.dumps(results, indent=2) if args.json else table(results))
+
+
+def table(results) -> str:
+    """The measurements as a table, one scene a row."""
+    rows = [
+        f"{name:<26} {r['realtime_factor']:16.1f} {r['twin_realtime_factor']:14.1f} "
+        f"{r['bare_physics_realtime_factor']:17.1f} {r['physics_share']:8.0%} "
+        f"{r['controller_share']:11.0%}"
+        for name, r in results.items()
+    ]
+    return "\n".join([
         f"{'scene':<26} {'closed loop ×RT':>16} {'twin only ×RT':>14} {'bare physics ×RT':>17} "
-        f"{'physics':>8} {'controller':>11}"
-    )
-    for name, r in results.items():
-        print(
-            f"{name:<26} {r['realtime_factor']:16.1f} {r['twin_realtime_factor']:14.1f} "
-            f"{r['bare_physics_realtime_factor']:17.1f} {r['physics_share']:8.0%} "
-            f"{r['controller_share']:11.0%}"
-        )
-    print(
+        f"{'physics':>8} {'controller':>11}",
+        *rows,
         "twin only: the same run with the controller's recorded commands replayed (modules, "
         "sensors, actuators, link, physics);\nphysics, controller: shares of the closed loop's "
-        "time (the rest is the twin's Python: modules, sensors, actuators, link, recording)."
-    )
+        "time (the rest is the twin's Python: modules, sensors, actuators, link, recording).",
+    ])  # fmt: skip
 
 
 if __name__ == "__main__":

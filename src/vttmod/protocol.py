@@ -467,12 +467,35 @@ def decode_body(msg_type, body):
 # Endpoints: sequence numbers, bindings and the join handshake in one place.
 
 
-class HostLink:
+class _Link:
+    """What both ends of the link share: :meth:`open` checks a frame's header (this robot,
+    a message this end accepts), hands it to the end's ``_open``, and counts in
+    ``rejected`` every frame that fails."""
+
+    ACCEPTS: tuple = ()  # the message types this end opens
+
+    def open(self, frame):
+        """The end's decoded message of a valid frame (see its class), else None."""
+        header = parse_header(frame)
+        result = None
+        if header is not None and header[1] == self.robot_id and header[0] in self.ACCEPTS:
+            msg_type, _robot_id, sender_id, seq = header
+            result = self._open(frame, msg_type, sender_id, seq)
+        if result is None:
+            self.rejected += 1
+        return result
+
+
+class HostLink(_Link):
     """The host's side of the radio protocol for one robot.
 
     ``epoch_nonce`` must be fresh and random for every host start
-    (``os.urandom(NONCE_SIZE)``); ``open`` returns messages from modules.
+    (``os.urandom(NONCE_SIZE)``); ``open`` returns (msg_type, slot, seq, decoded body)
+    of a valid module frame, else None: hellos come with slot UNJOINED_ID (answer them
+    with :meth:`welcome`).
     """
+
+    ACCEPTS = MODULE_MESSAGES
 
     def __init__(self, key, robot_id, epoch_nonce, first_seq=1):
         if len(epoch_nonce) != NONCE_SIZE:
@@ -511,23 +534,7 @@ class HostLink:
         self.pending[slot] = (bytes(session_nonce), ReplayGuard())
         return self.seal(MSG_WELCOME, body)
 
-    def open(self, frame):
-        """(msg_type, slot, seq, decoded body) of a valid module frame, else None.
-
-        Hellos come with slot UNJOINED_ID; answer them with :meth:`welcome`.
-        """
-        result = self._open(frame)
-        if result is None:
-            self.rejected += 1
-        return result
-
-    def _open(self, frame):
-        header = parse_header(frame)
-        if header is None:
-            return None
-        msg_type, robot_id, sender_id, seq = header
-        if robot_id != self.robot_id or msg_type not in MODULE_MESSAGES:
-            return None
+    def _open(self, frame, msg_type, sender_id, seq):
         if msg_type == MSG_HELLO:
             opened = unseal(self.signer, frame)
             body = None if opened is None else decode_body(msg_type, opened[4])
@@ -547,14 +554,17 @@ class HostLink:
         return msg_type, sender_id, seq, body
 
 
-class ModuleLink:
+class ModuleLink(_Link):
     """A member module's side of the radio protocol.
 
     Usage: ``hello(...)`` at boot and whenever the watchdog trips, repeated at
     most every ~200 ms until welcomed (each hello has a new nonce, so a welcome
     to an older one is refused); feed every received frame to ``open``;
-    ``seal``/``state`` frames to send once joined.
+    ``seal``/``state`` frames to send once joined. ``open`` returns (msg_type, seq,
+    decoded body) of a host frame this module must obey, else None.
     """
+
+    ACCEPTS = HOST_MESSAGES
 
     def __init__(self, key, robot_id, mac):
         self.signer = Signer(key)
@@ -601,19 +611,8 @@ class ModuleLink:
             encode_state(length_counts, force, pwm, mode, status, self.host_guard.last, time_ms),
         )
 
-    def open(self, frame):
-        """(msg_type, seq, decoded body) of a host frame this module must obey, else None."""
-        result = self._open(frame)
-        if result is None:
-            self.rejected += 1
-        return result
-
-    def _open(self, frame):
-        header = parse_header(frame)
-        if header is None:
-            return None
-        msg_type, robot_id, sender_id, seq = header
-        if robot_id != self.robot_id or sender_id != HOST_ID or msg_type not in HOST_MESSAGES:
+    def _open(self, frame, msg_type, sender_id, seq):
+        if sender_id != HOST_ID:
             return None
         if msg_type in UNBOUND_MESSAGES:
             opened = unseal(self.signer, frame)

@@ -30,20 +30,24 @@ def statics_dict(truss: Truss, gravity: bool = True) -> dict[str, Any]:
 def cmd_statics(args: argparse.Namespace) -> None:
     truss = load_config_or_file(args.truss)
     data = statics_dict(truss, gravity=not args.no_gravity)
-    if args.json:
-        print(json.dumps(data, indent=2))
-        return
-    print(
-        f"{truss.name}: statics {'with' if data['gravity'] else 'without'} gravity, "
+    print(json.dumps(data, indent=2) if args.json else statics_text(truss.name, data))
+
+
+def statics_text(name: str, data: dict) -> str:
+    """:func:`statics_dict`'s result for reading: forces and reactions, one per line."""
+    out: list[str] = []
+    out.append(
+        f"{name}: statics {'with' if data['gravity'] else 'without'} gravity, "
         f"residual {data['residual']:.3g} N, "
         f"{data['self_stress_states']} self-stress states"
     )
-    print("  member forces (N, + compression):")
-    for name, f in data["member_forces"].items():
-        print(f"    {name:>8}  {f:10.3f}")
-    print("  support reactions (N):")
-    for name, (x, y, z) in data["reactions"].items():
-        print(f"    {name:>8}  ({x:9.3f}, {y:9.3f}, {z:9.3f})")
+    out.append("  member forces (N, + compression):")
+    for member, f in data["member_forces"].items():
+        out.append(f"    {member:>8}  {f:10.3f}")
+    out.append("  support reactions (N):")
+    for node, (x, y, z) in data["reactions"].items():
+        out.append(f"    {node:>8}  ({x:9.3f}, {y:9.3f}, {z:9.3f})")
+    return "\n".join(out)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -39,17 +39,15 @@ from vtt.experiments import plots
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
     SIM,
-    Agreement,
-    AgreementSection,
     TrialResult,
     TrialSpec,
-    recording_path,
+    saved_result,
     scene_options,
+    summary_agreement,
     trial_metadata,
 )
 from vtt.experiments.force_response import (
     MEASURED_FORCE,
-    finite_or_none,
     ramp_hold_duration,
     ramp_hold_metrics,
 )
@@ -197,14 +195,12 @@ def run_trial(
     meta = trial_metadata(spec, sim)
     hold = float(spec.params.get("hold_time", HOLD_TIME))
     recording, metrics = run_bench(target, sim, spec.seed, hold, meta, make_backend)
-    path = recording_path(spec)
-    recording.save(Path(out_dir) / path)
     failure = None
     if not math.isfinite(metrics["hold_error_pct"]):
         failure = f"no hold phase measured for the {target:g} N ramp"
     elif metrics["pwm_saturated"] and metrics["hold_error_pct"] > PAPER["hold_error_pct_max"]:
         failure = f"PWM saturated: the actuator cannot reach {target:g} N"
-    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+    return saved_result(spec, recording, metrics, out_dir, failure)
 
 
 def summarize(results: list[TrialResult]) -> dict:
@@ -341,6 +337,5 @@ def comparison_notes(summary: dict) -> list[str]:
     return []
 
 
-def agreement(summary: dict) -> AgreementSection:
-    """The paper's claims on Fig. 10 (the summary's ``agreement`` rows)."""
-    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))
+#: The paper's claims on Fig. 10 beside ours: the summary's ``agreement`` rows.
+agreement = summary_agreement

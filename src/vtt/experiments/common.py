@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -32,6 +33,7 @@ from types import ModuleType
 from typing import Any, Protocol
 
 from vtt.core.backend import Backend
+from vtt.core.recorder import Recording
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
 from vtt.sim.backend import SimParams
@@ -368,6 +370,30 @@ def snapshot_path(spec: TrialSpec) -> Path:
     """Where a trial's snapshot physics states go, relative to the output directory."""
     path = recording_path(spec)
     return path.with_name(path.stem + "_snapshots.npy")
+
+
+def saved_result(
+    spec: TrialSpec, recording: Recording, metrics: Mapping[str, Any], out_dir: Path,
+    failure: str | None,
+) -> TrialResult:  # fmt: skip
+    """Save ``recording`` where ``spec``'s run goes under ``out_dir``; its result, with the
+    metrics' NaN and infinities as None (strict JSON)."""
+    path = recording_path(spec)
+    recording.save(Path(out_dir) / path)
+    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+
+
+def finite_or_none(value: Any) -> Any:
+    """NaN and infinities as None, so that the results are strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def summary_agreement(summary: Mapping[str, Any]) -> AgreementSection:
+    """An experiment's ``agreement`` hook from the rows its summary keeps under
+    ``"agreement"`` ({claim, paper, ours, agrees} each)."""
+    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))
 
 
 def trial_metadata(spec: TrialSpec, sim: SimParams) -> dict[str, Any]:

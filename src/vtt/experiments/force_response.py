@@ -122,10 +122,3 @@ def ramp_hold_metrics(
         "rise_time_ideal": 0.9 * target / rate,
         "dead_zone_steps": dead_zone_steps(t, f, rate, start, ramp_end),
     }
-
-
-def finite_or_none(value: Any) -> Any:
-    """NaN and infinities as None, so that the summary is strict JSON."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

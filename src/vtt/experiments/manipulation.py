@@ -83,7 +83,7 @@ from vtt.experiments.grasp_trial import (
     grasp_trial_runner,
     rmse,
 )
-from vtt.experiments.markdown import fmt, ratio, verdict
+from vtt.experiments.markdown import fmt, ratio, section, table, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, WOODEN_CUBE_MASS, WOODEN_CUBE_SIZE, Box, Scene, wooden_cube
 from vtt.truss.library import GRASP_NODES, configuration
@@ -485,24 +485,17 @@ def _cell(ours: float, paper: float, digits: int) -> str:
     return f"{paper:.{digits}f} / {ours:.{digits}f} (×{ours / paper:.2f})"
 
 
-def table(summary: Mapping[str, Any], controller: str, trajectories: Sequence[str]) -> str:
+def rmse_table(summary: Mapping[str, Any], controller: str, trajectories: Sequence[str]) -> str:
     """A Markdown table of paper / ours (ours ÷ paper) per trajectory for ``controller``."""
-    rows = [
-        "| trajectory | x [m] | y [m] | z [m] | F [N] | held |",
-        "|---|---|---|---|---|---|",
-    ]
     cells = summary.get(controller, {})
-    for trajectory in trajectories:
-        if trajectory not in cells:
-            continue
+    rows = []
+    for trajectory in (t for t in trajectories if t in cells):
         c = cells[trajectory]
         held = "yes" if c["held"] else f"**no** ({c['held_trials']}/{c['trials']})"
-        rows.append(
-            f"| {trajectory.replace('_', ' ')} | "
-            + " | ".join(_cell(c[m], c["paper"][m], 2 if m == "rmse_force" else 4) for m in METRICS)
-            + f" | {held} |"
-        )
-    return "\n".join(rows)
+        values = [_cell(c[m], c["paper"][m], 2 if m == "rmse_force" else 4) for m in METRICS]
+        rows.append([trajectory.replace("_", " "), *values, held])
+    header = ["trajectory", "x [m]", "y [m]", "z [m]", "F [N]", "held"]
+    return "\n".join(table(header, rows))
 
 
 def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
@@ -525,7 +518,7 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
         parts += ["", f"### Controller `{controller}`"]
         for caption, names in (("Table 1 (lines)", LINES), ("Table 2 (circles)", CIRCLES)):
             if any(t in summary[controller] for t in names):
-                parts += ["", f"{caption}:", "", table(summary, controller, names)]
+                parts += ["", f"{caption}:", "", rmse_table(summary, controller, names)]
         short = [
             f"{t.replace('_', ' ')} {c['motion_time']:.0f} s"
             for t, c in summary[controller].items()
@@ -553,19 +546,17 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
             "",
             "Aim: halve the 3-D position RMSE and the force RMSE on every trajectory, cube held.",
             "",
-            "| trajectory | position RMSE ratio | force RMSE ratio | x | y | z | aim met |",
-            "|---|---|---|---|---|---|---|",
         ]
-        for trajectory, c in comparison.items():
-            ax = c["axis_ratios"]
-            parts.append(
-                f"| {trajectory.replace('_', ' ')} | {c['position_ratio']:.2f} | "
-                f"{c['force_ratio']:.2f} | {ax['rmse_x']:.2f} | {ax['rmse_y']:.2f} | "
-                f"{ax['rmse_z']:.2f} | {'yes' if c['halved'] else '**no**'} |"
-            )
-    for caption, path in figures:
-        parts += ["", f"![{caption}]({Path(path).as_posix()})", "", f"*{caption}*"]
-    return "\n".join(parts) + "\n"
+        rows = [
+            [trajectory.replace("_", " "), fmt(c["position_ratio"], 2), fmt(c["force_ratio"], 2),
+             *(fmt(c["axis_ratios"][m], 2) for m in ("rmse_x", "rmse_y", "rmse_z")),
+             "yes" if c["halved"] else "**no**"]
+            for trajectory, c in comparison.items()
+        ]  # fmt: skip
+        header = ["trajectory", "position RMSE ratio", "force RMSE ratio", "x", "y", "z",
+                  "aim met"]  # fmt: skip
+        parts += table(header, rows)
+    return section(parts, figures)
 
 
 def _by_controller(summary: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:

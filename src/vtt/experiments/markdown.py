@@ -40,6 +40,11 @@ def image_lines(figures: Sequence[tuple[str, Path]]) -> list[str]:
     return out
 
 
+def section(lines: Sequence[str], figures: Sequence[tuple[str, Path]]) -> str:
+    """An experiment's report section: its ``lines``, then its figures with captions."""
+    return "\n".join([*lines, "", *image_lines(figures)]).rstrip() + "\n"
+
+
 def ratio(ours: Any, paper: Any) -> float | None:
     """ours / paper, or None when either is missing or the paper's is zero."""
     if not isinstance(ours, (int, float)) or not isinstance(paper, (int, float)) or not paper:

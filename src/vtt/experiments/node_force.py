@@ -34,18 +34,16 @@ from vtt.experiments import plots
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
     SIM,
-    Agreement,
-    AgreementSection,
     TrialResult,
     TrialSpec,
-    recording_path,
+    saved_result,
     scene_options,
+    summary_agreement,
     trial_metadata,
 )
 from vtt.experiments.force_response import (
     MEASURED_FORCE,
     RAMP_SETPOINT,
-    finite_or_none,
     ramp_hold_duration,
     ramp_hold_metrics,
 )
@@ -170,14 +168,12 @@ def run_trial(
         p["config"], p["axis"], float(p["target"]), spec.controller, sim, spec.seed,
         float(p.get("hold_time", HOLD_TIME)), trial_metadata(spec, sim), make_backend,
     )  # fmt: skip
-    path = recording_path(spec)
-    recording.save(Path(out_dir) / path)
     failure = None
     if not math.isfinite(metrics["hold_error_pct"]):
         failure = "no hold phase measured"
     elif metrics["saturated"]:
         failure = "a member force command saturated"
-    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+    return saved_result(spec, recording, metrics, out_dir, failure)
 
 
 def _mean(values: list[Any]) -> float | None:
@@ -338,6 +334,5 @@ def comparison_notes(summary: dict) -> list[str]:
             "and truss.", ""]  # fmt: skip
 
 
-def agreement(summary: dict) -> AgreementSection:
-    """The paper's claims on Fig. 11 (the summary's ``agreement`` rows)."""
-    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))
+#: The paper's claims on Fig. 11 beside ours: the summary's ``agreement`` rows.
+agreement = summary_agreement

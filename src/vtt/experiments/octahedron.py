@@ -86,7 +86,7 @@ from vtt.experiments.grasp_trial import (
     grasp_trial_runner,
     rmse,
 )
-from vtt.experiments.markdown import fmt, ratio, verdict
+from vtt.experiments.markdown import fmt, ratio, section, table, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, PAD_FRICTION, STACKING_BOX_MASS, Box, Scene
 from vtt.truss.library import GRASP_NODES, configuration
@@ -525,23 +525,18 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
         "box 2 2.5 cm above box 1. The grasp nodes open 3 cm each side around a box they do not "
         "hold.",
         "",
-        "| controller | success | time [s] (paper ≈ 290) | grasp force RMSE vs 12 N [N] | "
-        "largest slip [cm] | failure |",
-        "|---|---|---|---|---|---|",
     ]
-    for controller in CONTROLLERS:
-        c = summary.get(controller)
-        if c is None:
-            continue
-        quick = " (quick: first lift only)" if c["quick"] else ""
-        parts.append(
-            f"| {controller} | {'yes' if c['success'] else '**no**'}{quick} | "
-            f"{c['duration_s']:.1f} | {c['rmse_force']:.2f} | {c['max_slip'] * 100:.1f} | "
-            f"{c['failure'] or ''} |"
-        )
-    for caption, path in figures:
-        parts += ["", f"![{caption}]({Path(path).as_posix()})", "", f"*{caption}*"]
-    return "\n".join(parts) + "\n"
+    rows = [
+        [controller,
+         ("yes" if c["success"] else "**no**") + (" (quick: first lift)" if c["quick"] else ""),
+         f"{c['duration_s']:.1f}", f"{c['rmse_force']:.2f}", f"{c['max_slip'] * 100:.1f}",
+         c["failure"] or ""]
+        for controller in CONTROLLERS
+        if (c := summary.get(controller)) is not None
+    ]  # fmt: skip
+    header = ["controller", "success", "time [s] (paper ≈ 290)", "grasp force RMSE vs 12 N [N]",
+              "largest slip [cm]", "failure"]  # fmt: skip
+    return section([*parts, *table(header, rows)], figures)
 
 
 def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:
