@@ -4,6 +4,8 @@
 settings, controller diagnostics), :mod:`vtt.core.backend` (the interface the
 simulator, the emulator and the hardware bridge implement),
 :mod:`vtt.core.recorder` (declared columns, recordings), :mod:`vtt.core.runner`
-(the control loop) and :mod:`vtt.core.mock` (a backend without physics). Imports
-neither MuJoCo nor serial.
+(the control loop), :mod:`vtt.core.mock` (a backend without physics), and the logs:
+:mod:`vtt.core.ros2msg`, :mod:`vtt.core.cdr` and :mod:`vtt.core.typehash` (the ROS 2
+message layer), :mod:`vtt.core.mcapio` and :mod:`vtt.core.runlog` (MCAP run logs).
+Imports neither MuJoCo, serial nor a DDS library.
 """
