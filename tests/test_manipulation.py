@@ -51,20 +51,20 @@ def test_trial_metrics_recover_known_offsets_force_error_and_hold():
     signals, reference, axis = _synthetic()
     mask = np.ones(len(reference), dtype=bool)
     metrics = m.trial_metrics(signals, reference, (3, 7), axis, mask, ground=-0.04)
-    assert metrics["rmse_x"] == pytest.approx(0.01)
-    assert metrics["rmse_y"] == pytest.approx(0.0, abs=1e-12)
-    assert metrics["rmse_z"] == pytest.approx(0.02)
-    assert metrics["rmse_force"] == pytest.approx(3.0)
-    assert metrics["held"] is True
+    assert metrics.rmse_x == pytest.approx(0.01)
+    assert metrics.rmse_y == pytest.approx(0.0, abs=1e-12)
+    assert metrics.rmse_z == pytest.approx(0.02)
+    assert metrics.rmse_force == pytest.approx(3.0)
+    assert metrics.held is True
 
 
 def test_a_cube_that_slipped_six_centimetres_is_not_held():
     signals, reference, axis = _synthetic(cube_shift=(0.0, 0.0, -0.06))
     mask = np.ones(len(reference), dtype=bool)
     metrics = m.trial_metrics(signals, reference, (3, 7), axis, mask, ground=-0.04)
-    assert metrics["held"] is False
-    assert metrics["max_slip"] == pytest.approx(0.06)
-    assert metrics["cube_rmse_z"] == pytest.approx(0.08)
+    assert metrics.held is False
+    assert metrics.max_slip == pytest.approx(0.06)
+    assert metrics.cube_rmse_z == pytest.approx(0.08)
 
 
 def test_trials_cover_every_trajectory_controller_and_seed_and_quick_one_each():

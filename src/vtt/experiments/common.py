@@ -27,7 +27,7 @@ import importlib
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
@@ -65,8 +65,31 @@ RESULTS_FORMAT = "vtt-results/1"
 SIM = BackendFactory("sim")
 
 
+def plain(value: Any) -> Any:
+    """``value`` as JSON-able data: records by their ``to_json``, mappings as dicts, tuples
+    and lists as lists, numpy arrays and numbers as Python ones."""
+    if isinstance(value, JsonRecord):
+        return value.to_json()
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return value.tolist()
+    return value
+
+
+class JsonRecord:
+    """A dataclass of the experiments (a spec, metrics, a summary cell) that writes itself
+    as JSON-able data: its fields in order, through :func:`plain`. The one ``to_json``."""
+
+    def to_json(self) -> dict[str, Any]:
+        assert is_dataclass(self)
+        return {f.name: plain(getattr(self, f.name)) for f in fields(self)}
+
+
 @dataclass(frozen=True)
-class TrialSpec:
+class TrialSpec(JsonRecord):
     """One trial: picklable, it crosses process boundaries.
 
     Attributes:
@@ -83,9 +106,6 @@ class TrialSpec:
     controller: str
     seed: int
     params: Mapping[str, Any] = field(default_factory=dict)
-
-    def to_json(self) -> dict[str, Any]:
-        return {**asdict(self), "params": dict(self.params)}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrialSpec:
@@ -133,7 +153,7 @@ class TrialResult:
 
 
 @dataclass(frozen=True)
-class Agreement:
+class Agreement(JsonRecord):
     """One of the paper's numbers or claims beside ours.
 
     Attributes:
@@ -153,9 +173,6 @@ class Agreement:
         if self.agrees is None:
             return "not measured"
         return "agrees" if self.agrees else "**disagrees**"
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)

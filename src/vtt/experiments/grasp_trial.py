@@ -114,10 +114,11 @@ class GraspOutcome:
     dropped_at: float | None
 
 
-#: An experiment's hooks: its trial from a spec, the metrics of an outcome, the failure.
+#: An experiment's hooks: its trial from a spec, the typed metrics of an outcome, the
+#: failure they show (None for a good trial).
 TrialHook = Callable[[TrialSpec, SimParams], GraspTrial]
-MetricsHook = Callable[[GraspOutcome], dict[str, Any]]
-FailureHook = Callable[[dict[str, Any], GraspOutcome], "str | None"]
+MetricsHook = Callable[[GraspOutcome], Any]
+FailureHook = Callable[[Any, GraspOutcome], "str | None"]
 
 
 def grasp_controller_config(name: str, nodes: Sequence[str], axis: Sequence[float]):
@@ -221,4 +222,4 @@ def run_grasp_trial(
         np.save(Path(out_dir) / snapshot_path(spec), np.array(states))
     outcome = GraspOutcome(spec, trial, recording, dropped[0] if dropped else None)
     values = metrics(outcome)
-    return TrialResult(spec, values, path, failure(values, outcome))
+    return TrialResult(spec, values.to_json(), path, failure(values, outcome))

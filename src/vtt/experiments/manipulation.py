@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,7 @@ from vtt.experiments import plots
 from vtt.experiments.common import (
     Agreement,
     AgreementSection,
+    JsonRecord,
     TrialResult,
     TrialSpec,
     scene_options,
@@ -221,6 +223,40 @@ class TrialReference:
 
 
 # --- metrics -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GraspMetrics(JsonRecord):
+    """The metrics of one grasp trial (see the module docstring).
+
+    Attributes:
+        rmse_x, rmse_y, rmse_z: The grasp midpoint (forward kinematics) against the centre
+            reference over the motion [m].
+        rmse_force: The grasp force (load cells, eq. 4) against 60 N over the motion [N].
+        cube_rmse_x, cube_rmse_y, cube_rmse_z: The true cube against the reference [m].
+        max_slip: Largest distance of the true cube from the true grasp midpoint [m].
+        held: The cube stayed in the grasp and off the ground throughout.
+        saturated_fraction: Fraction of the motion's ticks with a member at its force limit.
+        faults: Latched fault bits the modules raised (names).
+        status_bits: Every status bit the modules raised (names).
+        invalid_ticks: Ticks whose input the controller rejected.
+        motion_time: Time of the motion measured [s].
+    """
+
+    rmse_x: float
+    rmse_y: float
+    rmse_z: float
+    rmse_force: float
+    cube_rmse_x: float
+    cube_rmse_y: float
+    cube_rmse_z: float
+    max_slip: float
+    held: bool
+    saturated_fraction: float
+    faults: tuple[str, ...]
+    status_bits: tuple[str, ...]
+    invalid_ticks: int
+    motion_time: float
+
+
 def trial_metrics(
     signals: Mapping[str, np.ndarray],
     reference: np.ndarray,
@@ -228,7 +264,7 @@ def trial_metrics(
     axis: np.ndarray,
     mask: np.ndarray,
     ground: float,
-) -> dict[str, Any]:
+) -> GraspMetrics:
     """The metrics of one trial from its recorded signals (see the module docstring).
 
     ``reference``: centre reference per tick [m], (T, 3); ``nodes``: the grasp
@@ -249,22 +285,22 @@ def trial_metrics(
     slip = np.linalg.norm(cube - true_mid, axis=1)[mask]
     off_ground = cube[mask, 2] - 0.5 * WOODEN_CUBE_SIZE > ground + GROUND_CLEARANCE
     status = np.bitwise_or.reduce(signals["status"].astype(np.int64), axis=None)
-    return {
-        "rmse_x": float(pos[0]),
-        "rmse_y": float(pos[1]),
-        "rmse_z": float(pos[2]),
-        "rmse_force": float(rmse(force[measured] - GRASP_FORCE)),
-        "cube_rmse_x": float(true[0]),
-        "cube_rmse_y": float(true[1]),
-        "cube_rmse_z": float(true[2]),
-        "max_slip": float(slip.max()) if slip.size else math.nan,
-        "held": bool(slip.size and slip.max() <= HELD_DISTANCE and off_ground.all()),
-        "saturated_fraction": float(np.mean(signals["saturated"][mask].any(axis=1))),
-        "faults": status_names(int(status) & STATUS_FAULTS),
-        "status_bits": status_names(int(status)),
-        "invalid_ticks": int(np.count_nonzero(~signals["cmd_valid"].astype(bool))),
-        "motion_time": float(np.count_nonzero(mask) * CONTROL_PERIOD),
-    }
+    return GraspMetrics(
+        rmse_x=float(pos[0]),
+        rmse_y=float(pos[1]),
+        rmse_z=float(pos[2]),
+        rmse_force=float(rmse(force[measured] - GRASP_FORCE)),
+        cube_rmse_x=float(true[0]),
+        cube_rmse_y=float(true[1]),
+        cube_rmse_z=float(true[2]),
+        max_slip=float(slip.max()) if slip.size else math.nan,
+        held=bool(slip.size and slip.max() <= HELD_DISTANCE and off_ground.all()),
+        saturated_fraction=float(np.mean(signals["saturated"][mask].any(axis=1))),
+        faults=tuple(status_names(int(status) & STATUS_FAULTS)),
+        status_bits=tuple(status_names(int(status))),
+        invalid_ticks=int(np.count_nonzero(~signals["cmd_valid"].astype(bool))),
+        motion_time=float(np.count_nonzero(mask) * CONTROL_PERIOD),
+    )
 
 
 # --- the experiment's interface ----------------------------------------------------------------
@@ -333,7 +369,7 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     )
 
 
-def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
+def outcome_metrics(outcome: GraspOutcome) -> GraspMetrics:
     """The trial's metrics (:func:`trial_metrics` over the motion); a dropped cube is not held."""
     trial = outcome.trial
     reference = trial.reference
@@ -346,18 +382,18 @@ def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
         signals, reference.center(t), trial.grasp_indices, trial.axis, mask, ground
     )
     if outcome.dropped_at is not None:
-        values["held"] = False
+        return replace(values, held=False)
     return values
 
 
-def outcome_failure(values: dict[str, Any], outcome: GraspOutcome) -> str | None:
+def outcome_failure(values: GraspMetrics, outcome: GraspOutcome) -> str | None:
     """Dropped, not held, or a module fault; None for a good trial."""
     if outcome.dropped_at is not None:
         return f"dropped: the cube left the grasp at t = {outcome.dropped_at:.1f} s"
-    if not values["held"]:
-        return f"cube not held: slipped {values['max_slip'] * 100:.1f} cm from the grasp"
-    if values["faults"]:
-        return f"module faults: {', '.join(values['faults'])}"
+    if not values.held:
+        return f"cube not held: slipped {values.max_slip * 100:.1f} cm from the grasp"
+    if values.faults:
+        return f"module faults: {', '.join(values.faults)}"
     return None
 
 

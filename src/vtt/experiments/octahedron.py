@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,7 @@ from vtt.experiments import plots
 from vtt.experiments.common import (
     Agreement,
     AgreementSection,
+    JsonRecord,
     TrialResult,
     TrialSpec,
     scene_options,
@@ -309,7 +311,7 @@ def measured_grasp_force(
 ) -> np.ndarray:
     """Grasp force per tick [N] from the member load cells and eq. (4), at the controller's
     forward-kinematics node positions (what the controller measures, also in the
-    length-control phases, whose commands carry no ``F_meas``)."""
+    length-control phases, whose ``F_meas`` is NaN: eq. (5) is not computed there)."""
     a, b = index
     out = np.empty(len(signals["time"]))
     for k, (forces, P) in enumerate(zip(signals["force"], signals["node_positions"], strict=True)):
@@ -318,15 +320,57 @@ def measured_grasp_force(
     return out
 
 
+@dataclass(frozen=True)
+class PhaseTiming(JsonRecord):
+    """One phase of the sequence: its kind, start and duration [s]."""
+
+    kind: str
+    start_s: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class TransferMetrics(JsonRecord):
+    """The metrics of one transfer (see the module docstring).
+
+    Attributes:
+        success: Box 1 on pile 2, box 2 on box 1, neither dropped in a carry (quick:
+            box 1 not dropped).
+        placed: Per box, whether it ended where the sequence puts it.
+        dropped, slipped: Boxes that left the grasp, or slipped in it, during a carry.
+        duration_s: The sequence's time [s]; run_time_s: the run's [s].
+        rmse_force: Grasp force (load cells, eq. 4) against 12 N while carrying [N].
+        max_slip: Largest slip of a carried box from the grasp midpoint [m].
+        final_positions: Per box, its centre at the end [m].
+        phases: Each phase's kind and timing.
+        saturated_fraction: Fraction of ticks with a member at its force limit.
+        faults: Latched fault bits the modules raised (names).
+        invalid_ticks: Ticks whose input the controller rejected.
+    """
+
+    success: bool
+    placed: dict[str, bool]
+    dropped: tuple[str, ...]
+    slipped: tuple[str, ...]
+    duration_s: float
+    run_time_s: float
+    rmse_force: float
+    max_slip: float
+    final_positions: dict[str, list[float]]
+    phases: tuple[PhaseTiming, ...]
+    saturated_fraction: float
+    faults: tuple[str, ...]
+    invalid_ticks: int
+
+
 def trial_metrics(
     signals: Mapping[str, np.ndarray], seq: TaskSequence, truss: Truss, index, axis
-) -> dict:
+) -> TransferMetrics:
     """Success, timing, grasp force while carrying, slips (see the module docstring)."""
     t = signals["time"]
     phases = np.array([seq.phase_at(float(x))[0] for x in t])
     a, b = index
     true_mid = 0.5 * (signals["true_node_positions"][:, a] + signals["true_node_positions"][:, b])
-    out: dict[str, Any] = {}
     carried = np.array([carried_box(seq, int(p)) or "" for p in phases])
     slips = []
     dropped, slipped = [], []
@@ -350,23 +394,24 @@ def trial_metrics(
         "box2": _placed(final["box2"], box2_goal),
     }
     status = np.bitwise_or.reduce(signals["status"].astype(np.int64), axis=None)
-    out["success"] = bool(all(placed.values()) and not dropped and len(slips) == 2)
-    out["placed"] = placed
-    out["dropped"] = dropped
-    out["slipped"] = slipped
-    out["duration_s"] = float(seq.duration)
-    out["run_time_s"] = float(t[-1] - t[0] + CONTROL_PERIOD)
-    out["rmse_force"] = float(rmse(force_errors))
-    out["max_slip"] = max(slips) if slips else math.nan
-    out["final_positions"] = {box: [float(v) for v in p] for box, p in final.items()}
-    out["phases"] = [
-        {"kind": p.kind, "start_s": float(seq.starts[i]), "duration_s": float(seq.durations[i])}
-        for i, p in enumerate(seq.phases)
-    ]
-    out["saturated_fraction"] = float(np.mean(signals["saturated"].any(axis=1)))
-    out["faults"] = status_names(int(status) & STATUS_FAULTS)
-    out["invalid_ticks"] = int(np.count_nonzero(~signals["cmd_valid"].astype(bool)))
-    return out
+    return TransferMetrics(
+        success=bool(all(placed.values()) and not dropped and len(slips) == 2),
+        placed=placed,
+        dropped=tuple(dropped),
+        slipped=tuple(slipped),
+        duration_s=float(seq.duration),
+        run_time_s=float(t[-1] - t[0] + CONTROL_PERIOD),
+        rmse_force=float(rmse(force_errors)),
+        max_slip=max(slips) if slips else math.nan,
+        final_positions={box: [float(v) for v in p] for box, p in final.items()},
+        phases=tuple(
+            PhaseTiming(p.kind, float(seq.starts[i]), float(seq.durations[i]))
+            for i, p in enumerate(seq.phases)
+        ),
+        saturated_fraction=float(np.mean(signals["saturated"].any(axis=1))),
+        faults=tuple(status_names(int(status) & STATUS_FAULTS)),
+        invalid_ticks=int(np.count_nonzero(~signals["cmd_valid"].astype(bool))),
+    )
 
 
 def _placed(position: np.ndarray, goal: np.ndarray) -> bool:
@@ -418,7 +463,7 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     )
 
 
-def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
+def outcome_metrics(outcome: GraspOutcome) -> TransferMetrics:
     """The transfer's metrics (:func:`trial_metrics`); quick: success is not dropping."""
     trial = outcome.trial
     reference = trial.reference
@@ -428,23 +473,23 @@ def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
         signals, reference.sequence, trial.scene.truss, trial.grasp_indices, reference.axis
     )
     if outcome.spec.params.get("quick"):  # the first lift only: nothing to stack
-        values["success"] = bool(not values["dropped"])
+        return replace(values, success=not values.dropped)
     return values
 
 
-def outcome_failure(values: dict[str, Any], outcome: GraspOutcome) -> str | None:
+def outcome_failure(values: TransferMetrics, outcome: GraspOutcome) -> str | None:
     """A box dropped, not stacked, a module fault or a slip; None for a clean transfer."""
-    if values["dropped"]:
-        return f"dropped {', '.join(values['dropped'])} during a carry"
-    if not values["success"]:
-        wrong = [b for b, ok in values["placed"].items() if not ok]
+    if values.dropped:
+        return f"dropped {', '.join(values.dropped)} during a carry"
+    if not values.success:
+        wrong = [b for b, ok in values.placed.items() if not ok]
         return f"not stacked: {', '.join(wrong)} not where the sequence puts it"
-    if values["faults"]:
-        return f"module faults: {', '.join(values['faults'])}"
-    if values["slipped"]:
+    if values.faults:
+        return f"module faults: {', '.join(values.faults)}"
+    if values.slipped:
         return (
-            f"stacked, but {', '.join(values['slipped'])} slipped "
-            f"{values['max_slip'] * 100:.1f} cm in the grasp during a carry"
+            f"stacked, but {', '.join(values.slipped)} slipped "
+            f"{values.max_slip * 100:.1f} cm in the grasp during a carry"
         )
     return None
 
