@@ -25,16 +25,20 @@ from __future__ import annotations
 
 import importlib
 import json
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
 
+from vtt.core.backend import Backend
+from vtt.core.recorder import Recording
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
 from vtt.sim.backend import SimParams
-from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP
+from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP, Scene
+from vtt.truss.model import Truss
 
 #: Experiment name -> module, imported only when needed so that a missing module
 #: leaves the others runnable.
@@ -61,8 +65,31 @@ RESULTS_FORMAT = "vtt-results/1"
 SIM = BackendFactory("sim")
 
 
+def plain(value: Any) -> Any:
+    """``value`` as JSON-able data: records by their ``to_json``, mappings as dicts, tuples
+    and lists as lists, numpy arrays and numbers as Python ones."""
+    if isinstance(value, JsonRecord):
+        return value.to_json()
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return value.tolist()
+    return value
+
+
+class JsonRecord:
+    """A dataclass of the experiments (a spec, metrics, a summary cell) that writes itself
+    as JSON-able data: its fields in order, through :func:`plain`. The one ``to_json``."""
+
+    def to_json(self) -> dict[str, Any]:
+        assert is_dataclass(self)
+        return {f.name: plain(getattr(self, f.name)) for f in fields(self)}
+
+
 @dataclass(frozen=True)
-class TrialSpec:
+class TrialSpec(JsonRecord):
     """One trial: picklable, it crosses process boundaries.
 
     Attributes:
@@ -79,9 +106,6 @@ class TrialSpec:
     controller: str
     seed: int
     params: Mapping[str, Any] = field(default_factory=dict)
-
-    def to_json(self) -> dict[str, Any]:
-        return {**asdict(self), "params": dict(self.params)}
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrialSpec:
@@ -129,7 +153,7 @@ class TrialResult:
 
 
 @dataclass(frozen=True)
-class Agreement:
+class Agreement(JsonRecord):
     """One of the paper's numbers or claims beside ours.
 
     Attributes:
@@ -149,9 +173,6 @@ class Agreement:
         if self.agrees is None:
             return "not measured"
         return "agrees" if self.agrees else "**disagrees**"
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -318,6 +339,21 @@ def calibrated_params(path: Path = CALIBRATION_FILE) -> TwinParams:
     return params_with(record["fitted"] if record else {})
 
 
+def calibrated_twin(
+    world: Truss | Scene, seed: int = 0, make_backend: BackendFactory = SIM
+) -> Backend:
+    """The digital twin the report uses, for a truss or a scene: the fitted parameters of
+    ``calibration.json`` (:func:`calibrated_params`) in its plant and in its scene (joint
+    friction, timestep), every random process seeded by ``seed``. ``Scene(truss)`` with
+    ``SimBackend`` alone is the uncalibrated twin of the prior estimates."""
+    sim = calibrated_params()
+    if isinstance(world, Truss):
+        scene = Scene(world, **scene_options(sim))
+    else:
+        scene = replace(world, **scene_options(sim))
+    return make_backend(scene, sim, seed)
+
+
 def fitted_names(path: Path = CALIBRATION_FILE) -> tuple[str, ...]:
     """Names of the parameters the calibration fitted (empty without a calibration)."""
     record = load_calibration(path)
@@ -351,6 +387,30 @@ def snapshot_path(spec: TrialSpec) -> Path:
     """Where a trial's snapshot physics states go, relative to the output directory."""
     path = recording_path(spec)
     return path.with_name(path.stem + "_snapshots.npy")
+
+
+def saved_result(
+    spec: TrialSpec, recording: Recording, metrics: Mapping[str, Any], out_dir: Path,
+    failure: str | None,
+) -> TrialResult:  # fmt: skip
+    """Save ``recording`` where ``spec``'s run goes under ``out_dir``; its result, with the
+    metrics' NaN and infinities as None (strict JSON)."""
+    path = recording_path(spec)
+    recording.save(Path(out_dir) / path)
+    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+
+
+def finite_or_none(value: Any) -> Any:
+    """NaN and infinities as None, so that the results are strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def summary_agreement(summary: Mapping[str, Any]) -> AgreementSection:
+    """An experiment's ``agreement`` hook from the rows its summary keeps under
+    ``"agreement"`` ({claim, paper, ours, agrees} each)."""
+    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))
 
 
 def trial_metadata(spec: TrialSpec, sim: SimParams) -> dict[str, Any]:
