@@ -50,7 +50,7 @@ RESTRICTED = {
     "mujoco": ("vtt.sim",),
     "serial": ("vtt.backends.bridge",),
     "cyclonedds": ("vtt.ros",),
-    "matplotlib": ("vtt.experiments.plots",),
+    "matplotlib": ("vtt.experiments.plots", "vtt.tasks.figures"),
 }
 
 #: What module-logic code may import from outside itself (MicroPython has these).

@@ -11,9 +11,9 @@ import pytest
 
 from vtt.control.grasp import grasp_force
 from vtt.core.mcapio import read_records
+from vtt.session import run_task
 from vtt.tasks.figures import force_tracking, load_run, render_video, save_figure, tracking
 from vtt.tasks.library import find_task
-from vtt.tasks.session import run_task
 from vtt.truss.library import configuration
 
 

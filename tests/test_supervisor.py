@@ -11,9 +11,9 @@ import pytest
 
 from vtt.core.signals import Command, ControllerDiagnostics, MemberCommand, ModuleState, Observation
 from vtt.core.supervisor import LINK_TIMEOUT, Supervisor
+from vtt.session import run_task
 from vtt.tasks.io import load_task, task_from_dict, task_to_dict
 from vtt.tasks.library import find_task
-from vtt.tasks.session import run_task
 from vtt.truss.library import configuration
 from vttmod.modes import MODE_HOLD, STATUS_SATURATED, STATUS_SENSOR
 

@@ -15,8 +15,8 @@ EXIT_STOPPED = 130
 
 
 def cmd_run(args: argparse.Namespace) -> None:
+    from vtt.session import StopRequest, print_summary, run_task
     from vtt.tasks.library import find_task
-    from vtt.tasks.session import StopRequest, print_summary, run_task
 
     task = find_task(args.task)
     stop = StopRequest()

@@ -1,12 +1,16 @@
-"""Running a task on a backend: pre-flight, the control loop under the supervisor, the log.
+"""Running a task on a backend by name: pre-flight, the core runner under the supervisor, the log.
 
-:func:`run_task` checks the task (:func:`vtt.tasks.preflight.preflight`), builds
-its scene, backend and controller, and runs the loop at the control period:
-scene events and scripted faults due, read, the controller's command (or hold,
-once the supervisor has tripped), the supervisor's check of that tick, write,
-record, advance. A stop request (Ctrl-C, SIGTERM: :class:`StopRequest`) ends the
-loop at the next tick; whatever ends it, every module is put in hold and the
-recording is written.
+An interface, like the CLI above it: it opens the backend a user names (``sim``,
+``emulator``, a robot file) and applies the task's scripted faults, which no
+task or experiment may do itself. :func:`run_task` checks the task
+(:func:`vtt.tasks.preflight.preflight`), builds its scene, backend and
+controller, refuses to start when the modules are not at the task's start pose
+(:func:`vtt.tasks.preflight.check_start`), and runs it through
+:func:`vtt.core.runner.run` with a :class:`~vtt.core.supervisor.Supervisor`:
+scene events and scripted faults applied when due, a progress line, the MCAP
+log streamed as a row sink. A stop request (Ctrl-C, SIGTERM:
+:class:`StopRequest`) ends the run at the next tick; whatever ends it, every
+module is put in hold and the log is closed.
 """
 
 from __future__ import annotations
