@@ -60,7 +60,7 @@ def main() -> None:
             if r.spec.experiment == "node_force":
                 node[r.spec.name] = r.metrics.get("hold_error_pct")
                 continue
-            trajectory = r.spec.params["trajectory"]
+            trajectory = r.spec.params.trajectory
             row = grasp.setdefault(trajectory, {k: [] for k in (*NUMBERS, "held")})
             for key in NUMBERS:
                 row[key].append(r.metrics.get(key, float("nan")))

@@ -216,3 +216,13 @@ def test_each_experiment_estimates_the_simulated_time_its_trials_record(quick_ru
         recorded = Recording.load(base / result.recording)["time"][-1]
         estimate = running.expected_seconds(result.spec)
         assert abs(estimate - recorded) <= 0.021, result.spec.name
+
+
+def test_trial_params_are_typed_round_trip_through_json_and_refuse_unknown_fields():
+    for name in common.EXPERIMENTS:
+        for spec in experiment_module(name).trials(True, ("paper",)):
+            assert isinstance(spec.params, experiment_module(name).PARAMS)
+            again = TrialSpec.from_json(json.loads(json.dumps(spec.to_json())))
+            assert again == spec
+    with pytest.raises(ExperimentError, match=r"unknown RampParams fields \['speed'\]"):
+        TrialSpec("spiral_zipper", "ramp_10N", "", 0, {"target": 10.0, "speed": 2.0})

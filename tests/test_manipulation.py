@@ -71,10 +71,10 @@ def test_trials_cover_every_trajectory_controller_and_seed_and_quick_one_each():
     specs = m.trials(False, ("paper", "vtt-plus"))
     assert len(specs) == 7 * 2 * 3
     assert len({s.name for s in specs}) == len(specs)
-    assert {s.params["trajectory"] for s in specs} == set(m.TRAJECTORIES)
+    assert {s.params.trajectory for s in specs} == set(m.TRAJECTORIES)
     quick = m.trials(True, ("paper", "decoupled", "vtt-plus"))
     assert [s.controller for s in quick] == ["paper", "decoupled", "vtt-plus"]
-    assert all(s.params["motion_time"] == m.QUICK_MOTION_TIME for s in quick)
+    assert all(s.params.motion_time == m.QUICK_MOTION_TIME for s in quick)
 
 
 def _result(controller, trajectory, seed, value, held=True):

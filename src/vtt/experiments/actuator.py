@@ -39,6 +39,7 @@ from vtt.experiments import plots
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
     SIM,
+    TrialParams,
     TrialResult,
     TrialSpec,
     saved_result,
@@ -118,6 +119,17 @@ class RampDiagnostics(Diagnostics):
     ramp_setpoint: float = signal("N", "ramp set point above the force at the ramp's start")
 
 
+@dataclass(frozen=True)
+class RampParams(TrialParams):
+    """A bench trial: the ramp's ``target`` [N], then ``hold_time`` [s] at it."""
+
+    target: float
+    hold_time: float = HOLD_TIME
+
+
+PARAMS = RampParams
+
+
 class BenchRamp:
     """The bench's command: hold, then a force-mode ramp from the measured force.
 
@@ -157,7 +169,7 @@ def tared(recording: Recording, axis: np.ndarray, settle: float) -> np.ndarray:
 
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a bench trial [s] (for scheduling and the time-left estimate)."""
-    target, hold = float(spec.params["target"]), float(spec.params["hold_time"])
+    target, hold = float(spec.params.target), float(spec.params.hold_time)
     return ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold)
 
 
@@ -183,7 +195,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
     targets = QUICK_TARGETS if quick else TARGETS
     hold = QUICK_HOLD_TIME if quick else HOLD_TIME
     return [
-        TrialSpec(NAME, f"ramp_{target:g}N", "", i, {"target": target, "hold_time": hold})
+        TrialSpec(NAME, f"ramp_{target:g}N", "", i, RampParams(target, hold))
         for i, target in enumerate(targets)
     ]
 
@@ -191,9 +203,9 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 def run_trial(
     spec: TrialSpec, sim: SimParams, out_dir: Path, make_backend: BackendFactory = SIM
 ) -> TrialResult:
-    target = float(spec.params["target"])
+    target = float(spec.params.target)
     meta = trial_metadata(spec, sim)
-    hold = float(spec.params.get("hold_time", HOLD_TIME))
+    hold = float(spec.params.hold_time)
     recording, metrics = run_bench(target, sim, spec.seed, hold, meta, make_backend)
     failure = None
     if not math.isfinite(metrics["hold_error_pct"]):
@@ -206,8 +218,8 @@ def run_trial(
 def summarize(results: list[TrialResult]) -> dict:
     """Per ramp target its metrics, plus the paper's claims checked on them."""
     ramps = {}
-    for r in sorted(results, key=lambda r: r.spec.params["target"]):
-        ramps[f"{r.spec.params['target']:g}"] = {**r.metrics, "failure": r.failure}
+    for r in sorted(results, key=lambda r: r.spec.params.target):
+        ramps[f"{r.spec.params.target:g}"] = {**r.metrics, "failure": r.failure}
     ok = [m for m in ramps.values() if m["failure"] is None and m.get("hold_error_pct") is not None]
     low = [m for m in ok if m["target"] <= 50.0]
     high = [m for m in ok if m["target"] >= 100.0]
@@ -251,18 +263,18 @@ def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tu
     """Fig. 10 redrawn: (a) the 10-50 N ramps, (b) the 100-200 N ramps."""
     out_dir = Path(out_dir)
     groups = {
-        "a": [r for r in results if r.spec.params["target"] <= 50.0],
-        "b": [r for r in results if r.spec.params["target"] > 50.0],
+        "a": [r for r in results if r.spec.params.target <= 50.0],
+        "b": [r for r in results if r.spec.params.target > 50.0],
     }
     out = []
     for panel, rows in groups.items():
         curves = []
-        for r in sorted(rows, key=lambda r: r.spec.params["target"]):
+        for r in sorted(rows, key=lambda r: r.spec.params.target):
             if r.recording is None:
                 continue
             rec = Recording.load(out_dir / r.recording)
             t = rec["time"] - SETTLE_TIME
-            curves.append((f"{r.spec.params['target']:g} N", t, rec["measured_force"],
+            curves.append((f"{r.spec.params.target:g} N", t, rec["measured_force"],
                            rec["ramp_setpoint"]))  # fmt: skip
         if not curves:
             continue

@@ -89,6 +89,21 @@ class JsonRecord:
 
 
 @dataclass(frozen=True)
+class TrialParams(JsonRecord):
+    """Base of an experiment's typed trial parameters (the ``PARAMS`` class of its module):
+    plain values, so a spec stays picklable and JSON-able."""
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TrialParams:
+        """The parameters from their JSON form; unknown fields are refused, naming them."""
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ExperimentError(f"unknown {cls.__name__} fields {unknown}; valid: {known}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
 class TrialSpec(JsonRecord):
     """One trial: picklable, it crosses process boundaries.
 
@@ -98,14 +113,20 @@ class TrialSpec(JsonRecord):
             saved run's path under ``runs/<experiment>/``.
         controller: "paper", "decoupled", "vtt-plus", "length", or "" (no controller).
         seed: Seed of every random process of the trial (sensors, radio).
-        params: Experiment-specific settings (JSON-able: trajectory, target force, axis...).
+        params: The experiment's typed parameters (its module's ``PARAMS``: trajectory,
+            target force, axis...); given as a mapping, they are read into that class.
     """
 
     experiment: str
     name: str
     controller: str
     seed: int
-    params: Mapping[str, Any] = field(default_factory=dict)
+    params: Any = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.params, Mapping):
+            kind = experiment_module(self.experiment).PARAMS
+            object.__setattr__(self, "params", kind.from_json(self.params))
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrialSpec:

@@ -70,6 +70,7 @@ from vtt.experiments.common import (
     Agreement,
     AgreementSection,
     JsonRecord,
+    TrialParams,
     TrialResult,
     TrialSpec,
     scene_options,
@@ -222,6 +223,18 @@ class TrialReference:
         return Reference(positions, forces, {n: velocity for n in positions})
 
 
+@dataclass(frozen=True)
+class GraspParams(TrialParams):
+    """A grasp trial: the paper's ``trajectory`` (a name of ``PAPER_TRAJECTORIES``) and the
+    seconds of it to run, ``motion_time`` (None: the whole trajectory)."""
+
+    trajectory: str
+    motion_time: float | None = None
+
+
+PARAMS = GraspParams
+
+
 # --- metrics -----------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class GraspMetrics(JsonRecord):
@@ -314,9 +327,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
             if controller not in CONTROLLERS:
                 continue
             for seed in seeds:
-                params: dict[str, Any] = {"trajectory": trajectory}
-                if quick:
-                    params["motion_time"] = QUICK_MOTION_TIME
+                params = GraspParams(trajectory, QUICK_MOTION_TIME if quick else None)
                 specs.append(
                     TrialSpec(
                         NAME, f"{trajectory}/{controller}/seed{seed}", controller, seed, params
@@ -327,9 +338,9 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a grasp trial [s] (for scheduling and the time-left estimate)."""
-    motion = spec.params.get("motion_time")
+    motion = spec.params.motion_time
     if motion is None:
-        motion = paper_trajectory(spec.params["trajectory"], (0.0, 0.0, 0.0)).duration
+        motion = paper_trajectory(spec.params.trajectory, (0.0, 0.0, 0.0)).duration
     return ForceRamp(GRASP_FORCE, rate=GRASP_RAMP_RATE).duration + SETTLE_TIME + float(motion)
 
 
@@ -344,13 +355,14 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     a, b = truss.node_index(nodes[0]), truss.node_index(nodes[1])
     axis = grasp_axis(P[a], P[b])
     mass = carried_mass(spec.controller, WOODEN_CUBE_MASS)
-    grasp = grasp_reference(spec.params["trajectory"], 0.5 * (P[a] + P[b]), axis, mass)
-    motion_time = float(spec.params.get("motion_time", grasp.center.duration))
+    params = spec.params
+    grasp = grasp_reference(params.trajectory, 0.5 * (P[a] + P[b]), axis, mass)
+    motion_time = grasp.center.duration if params.motion_time is None else params.motion_time
     reference = TrialReference(grasp, motion_time)
     snapshot = (
         spec.seed == SEEDS[0]
-        and spec.params["trajectory"] in SNAPSHOT_TRAJECTORIES
-        and "motion_time" not in spec.params  # a shortened run is no Fig. 14
+        and params.trajectory in SNAPSHOT_TRAJECTORIES
+        and params.motion_time is None  # a shortened run is no Fig. 14
     )
     start = reference.motion_start
     return GraspTrial(
@@ -418,9 +430,7 @@ def summarize(results: list[TrialResult]) -> dict:
     for r in results:
         if r.spec.experiment != NAME:
             continue
-        cells.setdefault(r.spec.controller, {}).setdefault(r.spec.params["trajectory"], []).append(
-            r
-        )
+        cells.setdefault(r.spec.controller, {}).setdefault(r.spec.params.trajectory, []).append(r)
     out: dict[str, Any] = {}
     for controller, by_trajectory in cells.items():
         out[controller] = {}

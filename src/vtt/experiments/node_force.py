@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,6 +35,7 @@ from vtt.experiments import plots
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
     SIM,
+    TrialParams,
     TrialResult,
     TrialSpec,
     saved_result,
@@ -86,6 +88,20 @@ def node_force_scene(config: str, sim: SimParams) -> Scene:
     return Scene(
         truss, load_cells=(ExternalLoadCell(CELL, TARGET_NODES[config]),), **scene_options(sim)
     )
+
+
+@dataclass(frozen=True)
+class NodeForceParams(TrialParams):
+    """A node-force trial: the truss ``config``, the ramp's ``axis`` ("x" or "z") and
+    ``target`` [N], then ``hold_time`` [s] at it."""
+
+    config: str
+    axis: str
+    target: float
+    hold_time: float = HOLD_TIME
+
+
+PARAMS = NodeForceParams
 
 
 def controller_config(controller: str, node: str, axis: np.ndarray) -> ControllerConfig:
@@ -146,7 +162,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
             targets = TARGETS if controller == "paper" else COMPARED_TARGETS
             cases = tuple(case for case in every if case[2] in targets)
         for config, axis, target in cases:
-            params = {"config": config, "axis": axis, "target": target, "hold_time": hold}
+            params = NodeForceParams(config, axis, target, hold)
             name = f"{config}/{axis}/{target:g}N/{controller}"
             # The seed follows the case, so every controller meets the same sensor noise.
             seed = every.index((config, axis, target))
@@ -157,7 +173,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a node-force trial [s] (for scheduling and the time-left estimate)."""
     p = spec.params
-    return ramp_hold_duration(float(p["target"]), RAMP_RATE, SETTLE_TIME, float(p["hold_time"]))
+    return ramp_hold_duration(float(p.target), RAMP_RATE, SETTLE_TIME, float(p.hold_time))
 
 
 def run_trial(
@@ -165,8 +181,8 @@ def run_trial(
 ) -> TrialResult:
     p = spec.params
     recording, metrics = run_node_force(
-        p["config"], p["axis"], float(p["target"]), spec.controller, sim, spec.seed,
-        float(p.get("hold_time", HOLD_TIME)), trial_metadata(spec, sim), make_backend,
+        p.config, p.axis, float(p.target), spec.controller, sim, spec.seed,
+        float(p.hold_time), trial_metadata(spec, sim), make_backend,
     )  # fmt: skip
     failure = None
     if not math.isfinite(metrics["hold_error_pct"]):
@@ -188,9 +204,9 @@ def summarize(results: list[TrialResult]) -> dict:
     for r in results:
         p = r.spec.params
         cell = {**r.metrics, "failure": r.failure}
-        table.setdefault(r.spec.controller, {}).setdefault(p["config"], {}).setdefault(
-            p["axis"], {}
-        )[f"{p['target']:g}"] = cell
+        table.setdefault(r.spec.controller, {}).setdefault(p.config, {}).setdefault(p.axis, {})[
+            f"{p.target:g}"
+        ] = cell
     for per_config in table.values():
         rows = [m for axes in per_config.values() for cells in axes.values()
                 for m in cells.values()]  # fmt: skip
@@ -252,15 +268,15 @@ def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tu
     for config in CONFIGURATIONS:
         for axis in AXES:
             rows = [r for r in results if r.spec.controller == controller
-                    and r.spec.params["config"] == config and r.spec.params["axis"] == axis
+                    and r.spec.params.config == config and r.spec.params.axis == axis
                     and r.recording is not None]  # fmt: skip
             if not rows:
                 continue
             curves = []
-            for r in sorted(rows, key=lambda r: r.spec.params["target"]):
+            for r in sorted(rows, key=lambda r: r.spec.params.target):
                 assert r.recording is not None
                 rec = Recording.load(out_dir / r.recording)
-                curves.append((f"{r.spec.params['target']:g} N", rec["time"] - SETTLE_TIME,
+                curves.append((f"{r.spec.params.target:g} N", rec["time"] - SETTLE_TIME,
                                rec["measured_force"], rec["ramp_setpoint"]))  # fmt: skip
             name = f"fig11_{config}_{axis}"
             title = f"Fig. 11: {config}, {axis} force at {TARGET_NODES[config]} ({controller})"

@@ -75,6 +75,7 @@ from vtt.experiments.common import (
     Agreement,
     AgreementSection,
     JsonRecord,
+    TrialParams,
     TrialResult,
     TrialSpec,
     scene_options,
@@ -305,6 +306,16 @@ def planned_outcome(seq: TaskSequence | None = None) -> dict[str, Any]:
     return out
 
 
+@dataclass(frozen=True)
+class TransferParams(TrialParams):
+    """A transfer: the whole sequence, or with ``quick`` the first grasp and lift only."""
+
+    quick: bool = False
+
+
+PARAMS = TransferParams
+
+
 # --- metrics ---------------------------------------------------------------------------------
 def measured_grasp_force(
     truss: Truss, signals: Mapping[str, np.ndarray], index: tuple[int, int], axis: np.ndarray
@@ -431,7 +442,7 @@ def controller_config(name: str) -> ControllerConfig:
 def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
     """One transfer per controller (quick: the first grasp and lift)."""
     return [
-        TrialSpec(NAME, f"transfer/{c}/seed{SEED}", c, SEED, {"quick": bool(quick)})
+        TrialSpec(NAME, f"transfer/{c}/seed{SEED}", c, SEED, TransferParams(bool(quick)))
         for c in controllers
         if c in CONTROLLERS
     ]
@@ -439,7 +450,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a transfer [s] (for scheduling and the time-left estimate)."""
-    return float(sequence(bool(spec.params.get("quick", False))).duration)
+    return float(sequence(spec.params.quick).duration)
 
 
 def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
@@ -449,7 +460,7 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     nodes = GRASP_NODES[CONFIGURATION]
     a, b = truss.node_index(nodes[0]), truss.node_index(nodes[1])
     axis = grasp_axis(truss.positions[a], truss.positions[b])
-    quick = bool(spec.params.get("quick", False))
+    quick = spec.params.quick
     seq = sequence(quick)
     reference = TransferReference(seq, axis, carried_mass(spec.controller, STACKING_BOX_MASS))
     return GraspTrial(
@@ -472,7 +483,7 @@ def outcome_metrics(outcome: GraspOutcome) -> TransferMetrics:
     values = trial_metrics(
         signals, reference.sequence, trial.scene.truss, trial.grasp_indices, reference.axis
     )
-    if outcome.spec.params.get("quick"):  # the first lift only: nothing to stack
+    if outcome.spec.params.quick:  # the first lift only: nothing to stack
         return replace(values, success=not values.dropped)
     return values
 
@@ -519,7 +530,7 @@ def summarize(results: list[TrialResult]) -> dict:
             "phases": m.get("phases", []),
             "saturated_fraction": m.get("saturated_fraction", math.nan),
             "faults": m.get("faults", []),
-            "quick": bool(r.spec.params.get("quick", False)),
+            "quick": r.spec.params.quick,
             "failure": r.failure,
         }
     return out

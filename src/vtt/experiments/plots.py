@@ -159,7 +159,7 @@ def first_seed(results: Sequence[TrialResult], controller: str, **params: Any):
         for r in results
         if r.spec.controller == controller
         and r.recording is not None
-        and all(r.spec.params.get(k) == v for k, v in params.items())
+        and all(getattr(r.spec.params, k, None) == v for k, v in params.items())
     ]
     return min(candidates, key=lambda r: r.spec.seed) if candidates else None
 
