@@ -17,6 +17,7 @@ from vtt.sim.backend import SimBackend, SimParams
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss.library import configuration
+from vttfw.member import FRAMES_PER_POLL
 from vttmod.modes import (
     MODE_HOLD,
     MODE_LENGTH,
@@ -140,7 +141,7 @@ def test_replayed_and_duplicated_frames_have_no_effect():
         rejected = firmware.link.rejected
         module_air = emulator_._module(FREE).air
         module_air.inbox.extend(old)  # an attacker replays the first commands
-        backend.advance(CONTROL_PERIOD)
+        backend.advance(CONTROL_PERIOD * (len(old) // FRAMES_PER_POLL + 1))  # a period each
         assert firmware.link.rejected >= rejected + len(old)
         assert firmware.module.loop.length_setpoint == pytest.approx(start + 0.005, abs=1e-6)
         assert backend.bridge.link.rejected > 0  # the host dropped the duplicated states

@@ -30,7 +30,9 @@ an external mushroom button goes in parallel), internal pull-up, pressed = 0.
 import json
 import os
 
+from vttmod.protocol import MAX_SLOTS
 from vttmod.sensing import QuadratureDecoder, hx711_signed
+from vttmod.serial_link import BROADCAST_MAC
 
 MEMBER_PINS = {
     "hx711_dout": 34,
@@ -46,6 +48,7 @@ PWM_FREQUENCY = 20000  # [Hz]: above hearing, within the usual H-bridge drivers'
 DUTY_FULL = 65535  # duty_u16 of full PWM
 HX711_BITS = 24
 HX711_GAIN_PULSES = 1  # 25th pulse: channel A, gain 128 next time
+MAX_PEERS = MAX_SLOTS + 1  # the modules and the broadcast address
 HX711_TIMEOUT_MS = 100  # no conversion for 8 of its 12.5 ms periods: not answering
 
 
@@ -171,13 +174,31 @@ class Radio:
         self.peers = []
 
     def add_peer(self, mac):
+        """True if ``mac`` is (now) a peer; False when the table is full."""
         mac = bytes(mac)
-        if mac not in self.peers:
-            try:
-                self.espnow.add_peer(mac)
-            except OSError:  # already known to the driver, or the table is full
-                pass
-            self.peers.append(mac)
+        if mac in self.peers:
+            return True
+        if len(self.peers) >= MAX_PEERS:
+            return False
+        try:
+            self.espnow.add_peer(mac)
+        except OSError:  # already known to the driver, or the driver's table is full
+            pass
+        self.peers.append(mac)
+        return True
+
+    def set_peers(self, macs):
+        """Make ``macs`` the peer table (the broadcast address stays if it is one)."""
+        macs = [bytes(mac) for mac in macs]
+        for mac in list(self.peers):
+            if mac not in macs and mac != BROADCAST_MAC:
+                try:
+                    self.espnow.del_peer(mac)
+                except (AttributeError, OSError):  # a stand-in without it, or not known
+                    pass
+                self.peers.remove(mac)
+        for mac in macs:
+            self.add_peer(mac)
 
     def send(self, mac, frame):
         """True if the radio took the frame (and, unicast, the peer acknowledged it)."""

@@ -17,12 +17,16 @@ def main():
         from vttfw.master import MasterFirmware
 
         MasterFirmware(MasterBoard()).run()
-    else:
-        from vttfw.member import MemberFirmware
+        return
+    from vttfw.member import MemberFirmware
 
+    board = MemberBoard(config_path=SETTINGS_FILE)
+    try:  # whatever fails (a missing key, bad settings, the loop), the motor ends stopped
         with open(KEY_FILE, "rb") as f:
             key = f.read()
-        MemberFirmware(MemberBoard(config_path=SETTINGS_FILE), key, settings).run()
+        MemberFirmware(board, key, settings).run()
+    finally:
+        board.motor.set(0.0)
 
 
 main()

@@ -10,13 +10,21 @@ One :meth:`MasterFirmware.poll`:
   bad CRCs and oversize frames are counted and dropped; the next good frame
   gets through): RADIO_TX is sent ``repeat`` times to its mac, PEERS replaces
   the peer table, ARM_STOP stores the stop frame;
-- every radio frame becomes a RADIO_RX to the host; a hello's sender is added
-  to the peer table (the welcome goes to it unicast);
+- radio frames, at most :data:`FRAMES_PER_POLL` per poll, each become a
+  RADIO_RX to the host. Only the host's table makes peers (the host verified
+  the modules' hellos; the master holds no key), so the table stays within
+  ESP-NOW's 20 peers whatever a stranger sends;
 - the armed stop frame is broadcast STOP_REPEATS times when the stop button is
   pressed (again every :data:`STOP_RESEND_MS` while it is held) and when no
   good serial frame came for :data:`HOST_SILENCE_MS` (again every
   :data:`STOP_RESEND_MS` while the host stays silent);
-- every :data:`STATS_PERIOD_MS`, a LINK_STATS message to the host.
+- at boot and every :data:`STATS_PERIOD_MS`, a LINK_STATS message to the host,
+  with the size of the peer table and whether a stop is armed (a master that
+  reset has neither: the host sends them again).
+
+An exception escaping a poll is counted (``faults``) and the loop goes on: the
+modules' watchdogs do not depend on the master, and its failsafe stop must keep
+running.
 """
 
 from vttmod import protocol as p
@@ -25,6 +33,7 @@ from vttmod import serial_link as s
 HOST_SILENCE_MS = 250  # the host sends every control tick (20 ms): 12 missed ticks
 STOP_RESEND_MS = 1000  # repeat the stop while the button is held or the host is silent
 STATS_PERIOD_MS = 1000
+FRAMES_PER_POLL = 32  # radio frames relayed per poll at most (ESP-NOW queues the rest)
 
 
 class MasterFirmware:
@@ -38,11 +47,14 @@ class MasterFirmware:
         self.board = board
         self.decoder = s.SerialDecoder()
         self.stop_frame = None
+        self.peer_table = []  # the host's (SER_PEERS)
         self.counters = {name: 0 for name in s.LINK_STATS_FIELDS}
         now = board.now_ms()
         self.start_ms = now
         self.last_host_ms = now
-        self.next_stats = now + STATS_PERIOD_MS
+        self.next_stats = now  # at once: tells the host this master needs its setup
+        self.faults = 0
+        self.last_fault = None
         self.next_silence_stop = now + HOST_SILENCE_MS
         self.next_button_stop = now
         self.stops_sent = 0
@@ -57,7 +69,15 @@ class MasterFirmware:
                 sleep_ms(1)
 
     def poll(self):
-        """Do what is due now; True if anything arrived."""
+        """Do what is due now; True if anything arrived. Never raises (counts ``faults``)."""
+        try:
+            return self._poll()
+        except Exception as exc:  # noqa: BLE001 - the relay and the failsafe must go on
+            self.faults += 1
+            self.last_fault = exc
+            return True
+
+    def _poll(self):
         board = self.board
         now = board.now_ms()
         busy = False
@@ -70,7 +90,7 @@ class MasterFirmware:
             if self.decoder.good != before:
                 self.last_host_ms = now
                 self.next_silence_stop = now + HOST_SILENCE_MS
-        while True:
+        for _ in range(FRAMES_PER_POLL):
             received = board.radio.recv()
             if received is None:
                 break
@@ -93,6 +113,8 @@ class MasterFirmware:
         counters["serial_bad_crc"] = self.decoder.bad_crc
         counters["serial_oversize"] = self.decoder.oversize
         counters["uptime_ms"] = now - self.start_ms
+        counters["peers"] = len(self.peer_table)
+        counters["stop_armed"] = 0 if self.stop_frame is None else 1
         return [counters[name] for name in s.LINK_STATS_FIELDS]
 
     def broadcast_stop(self):
@@ -114,8 +136,8 @@ class MasterFirmware:
             for _ in range(repeat):
                 self._radio_send(mac, frame)
         elif kind == s.SER_PEERS:
-            for mac in fields:
-                self.board.radio.add_peer(mac)
+            self.peer_table = fields
+            self.board.radio.set_peers(fields)
         elif kind == s.SER_ARM_STOP:
             self.stop_frame = fields[0]
 
@@ -131,8 +153,6 @@ class MasterFirmware:
             self.counters["radio_rx_dropped"] += 1
             return
         self.counters["radio_rx"] += 1
-        if header[0] == p.MSG_HELLO:
-            self.board.radio.add_peer(mac)
         self._write(s.encode_radio_rx(mac, self.board.radio.rssi(mac), frame))
 
     def _write(self, payload):

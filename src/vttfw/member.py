@@ -5,13 +5,17 @@ and the tests against stand-in hardware (:mod:`vttfw.hw`). MicroPython-compatibl
 
 One :meth:`MemberFirmware.poll` does what is due at the board's clock:
 
-- every received radio frame goes through :class:`vttmod.protocol.ModuleLink`
-  (tag, robot, replay and session checks) and only then to its handler:
+- received radio frames go through :class:`vttmod.protocol.ModuleLink`
+  (tag, robot, replay and session checks) and only then to their handler:
   commands to :meth:`MemberModule.command`, gains and limits to the stored
-  config, tare, zero length, fault reset, stop (hold at once);
+  config, tare, zero length, fault reset, stop (hold at once). At most
+  :data:`FRAMES_PER_POLL` per poll, and no more once the clock has passed the
+  tick's time: a flood of forged frames (each costs a tag check) cannot starve the loop, so the
+  command watchdog, which counts ticks, still holds the member in time;
 - every loop period (``period_s``, 10 ms): read the load cell and the tooth
   counter, :meth:`MemberModule.tick`, set the motor;
-- every ``report_period_ms`` once joined: a state frame to the master;
+- every ``report_period_ms`` once joined: a state frame to the master (a
+  hello instead once the link's sequence numbers are exhausted: a new session);
 - until welcomed, a hello every :data:`HELLO_PERIOD_MS` with a fresh nonce
   from the hardware RNG; again once no valid host frame came for
   :data:`REJOIN_MS` (the watchdog has been holding the member for most of
@@ -22,6 +26,11 @@ One :meth:`MemberFirmware.poll` does what is due at the board's clock:
   :meth:`MemberModule.restart_config` goes to the config file, so that after a
   reboot count 0 reads the length the member has (the spiral zipper is not
   back-drivable: its length survives power-off).
+
+Any exception escaping a poll (a bug, a failing board) stops the motor and
+puts the member in hold before the loop goes on (``faults`` counts them,
+``last_fault`` keeps the latest); :meth:`MemberFirmware.run` also stops the
+motor when the loop itself ends (KeyboardInterrupt, SystemExit).
 
 Settings file (``vtt.json`` on the module, written by ``vtt firmware deploy``)::
 
@@ -42,6 +51,7 @@ FIRMWARE_VERSION = 0x0100
 HELLO_PERIOD_MS = 200  # hello repeat until welcomed [ms]
 REJOIN_MS = 1000  # joined but no valid host frame for this long: say hello again [ms]
 REPORT_PERIOD_MS = 20  # default state report period [ms]: 50 Hz, the host's control rate
+FRAMES_PER_POLL = 8  # radio frames handled per poll at most (ESP-NOW queues the rest)
 REST_TICKS = 50  # 0.5 s with an unchanged count after motion: store the restart config
 COUNTS_MIN = -(1 << 31)  # reported for a length that is not a number
 COUNTS_MAX = (1 << 31) - 1
@@ -70,6 +80,8 @@ class MemberFirmware:
         self.link = p.ModuleLink(key, int(self.settings["robot_id"]), board.mac)
         self.master_mac = BROADCAST_MAC
         self.errors = 0  # handler failures (a frame that verified but could not be applied)
+        self.faults = 0  # exceptions caught by poll (each stopped the motor)
+        self.last_fault = None
         self.ticks = 0
         now = board.now_ms()
         self.next_tick = now
@@ -83,25 +95,55 @@ class MemberFirmware:
     # The loop.
 
     def run(self, sleep_ms=None):
-        """Poll forever (on the device); ``sleep_ms`` defaults to ``time.sleep_ms``."""
+        """Poll forever (on the device); ``sleep_ms`` defaults to ``time.sleep_ms``.
+
+        Whatever ends the loop, the motor is stopped first."""
         if sleep_ms is None:
             import time
 
             sleep_ms = time.sleep_ms
-        while True:
-            wait = self.poll()
-            if wait > 1:
-                sleep_ms(1)  # short: frames are read on the next poll
+        try:
+            while True:
+                wait = self.poll()
+                if wait > 1:
+                    sleep_ms(1)  # short: frames are read on the next poll
+        finally:
+            self.board.motor.set(0.0)
 
     def poll(self):
-        """Do what is due now; returns the milliseconds until the next tick."""
+        """Do what is due now; returns the milliseconds until the next tick.
+
+        Never raises: an exception stops the motor and holds (module docstring)."""
+        try:
+            return self._poll()
+        except Exception as exc:  # noqa: BLE001 - the motor must stop whatever failed
+            self.fail_safe(exc)
+            return self.period_ms
+
+    def fail_safe(self, exc=None):
+        """Motor off and the module in hold (until its next valid command)."""
+        self.faults += 1
+        self.last_fault = exc
+        try:
+            self.board.motor.set(0.0)
+        except Exception:  # noqa: BLE001 - a failing driver: the hold below still runs
+            pass
+        try:
+            self.module.command(MODE_HOLD, 0.0, self.module.time)  # the next ticks give 0
+        except Exception:  # noqa: BLE001
+            pass
+
+    def _poll(self):
         board = self.board
         now = board.now_ms()
-        while True:
+        deadline = max(now, self.next_tick)  # reading frames must not delay the tick
+        for _ in range(FRAMES_PER_POLL):
             received = board.radio.recv()
             if received is None:
                 break
             self.receive(received[0], received[1], now)
+            if board.now_ms() > deadline:
+                break
         if now >= self.next_tick:
             self._tick(now)
             self.next_tick += self.period_ms
@@ -122,7 +164,10 @@ class MemberFirmware:
         self.ticks += 1
         self._store_at_rest(counts)
         if self.link.joined and self.ticks % self.report_every == 0:
-            self._send(self.state_frame(now))
+            if self.link.exhausted:
+                self._hello(now)  # a new session, whose sequence numbers start over
+            else:
+                self._send(self.state_frame(now))
 
     def _store_at_rest(self, counts):
         if counts != self._rest_counts:

@@ -64,9 +64,25 @@ Join handshake
    that of its latest hello; from then on it accepts bound host frames newer
    than the welcome's sequence number and binds its own frames to the
    session nonce.
-4. The host keeps the module's previous session until the first frame under
-   the new one arrives, so a replayed hello (answered by a welcome that no
-   module takes) does not cut a working module off.
+4. Every welcome is an *offer*: the host keeps the module's current session
+   and up to :data:`MAX_OFFERS` offers per slot until the first frame under one
+   of them arrives, which makes that one the session and withdraws the others.
+   A hello replayed by a stranger (they are unbound, so a recorded one stays
+   valid) only adds an offer that no module takes: it cuts off neither a
+   working module nor one between its welcome and its first state. Beyond
+   :data:`MAX_OFFERS`, the offer to the stalest hello (by boot count, then
+   sequence number) is withdrawn, so a burst of recorded hellos cannot push
+   out the offer to the module's latest one; a hello answered before gets its
+   earlier offer again (its welcome may have been lost).
+
+Sequence exhaustion
+-------------------
+Sequence numbers never wrap. A module whose numbers run out
+(:attr:`ModuleLink.exhausted`) says hello again and starts over at 1 in the
+new session; a host whose numbers run out starts a new epoch (a nonce derived
+from the last one under the key, unpredictable to a stranger, never used
+before in this run) at 1: the modules no longer verify its frames, hold, and
+re-join the new epoch within the firmware's re-join time.
 """
 
 import struct
@@ -89,6 +105,7 @@ ALL_SLOTS = 0xFF  # slot field meaning "every module"
 NONCE_SIZE = 8  # bytes of a random nonce (64 bits: no birthday collision in practice)
 MAC_SIZE = 6
 STOP_REPEATS = 3  # copies of a stop frame broadcast by the master
+MAX_OFFERS = 4  # welcomes a slot may have outstanding at once (see Join handshake)
 PWM_SCALE = 32767  # PWM fraction in [-1, 1] travels as int16 pwm * PWM_SCALE
 # Feed-forward extension rate of a force command travels as int16 in 0.1 mm/s: +-3.28 m/s,
 # 60 times the actuator's ~5 cm/s free speed, at a resolution far below its speed noise.
@@ -96,6 +113,8 @@ PWM_SCALE = 32767  # PWM fraction in [-1, 1] travels as int16 pwm * PWM_SCALE
 # rejects like a non-finite set point.
 RATE_UNIT = 1e-4  # [m/s] per count
 RATE_NAN = -32768
+INF = float("inf")
+NAN = float("nan")
 
 # Host -> module.
 MSG_COMMAND = 0x01
@@ -201,10 +220,33 @@ def unseal(signer, frame, binding=b""):
 
 
 def encode_rate(rate):
-    """int16 wire value of a feed-forward rate [m/s] (clamped; RATE_NAN if not finite)."""
-    if rate != rate or rate in (float("inf"), float("-inf")):
+    """int16 wire value of a feed-forward rate [m/s] (clamped; RATE_NAN if not a finite number)."""
+    try:
+        counts = rate / RATE_UNIT
+    except (TypeError, OverflowError):  # not a number, or an int too large for a float
         return RATE_NAN
-    return max(-32767, min(32767, int(round(rate / RATE_UNIT))))
+    if counts != counts or rate in (INF, -INF):
+        return RATE_NAN
+    if counts >= 32767:  # before rounding: a huge finite rate divides to infinity
+        return 32767
+    if counts <= -32767:
+        return -32767
+    return int(round(counts))
+
+
+def wire_float(value):
+    """``value`` as a float32 field carries it: a number beyond float32's range as the
+    infinity of its sign, anything that is not a number as NaN. The module rejects both
+    like any non-finite set point, as it rejects the value itself (the simulator hands
+    its modules the value unencoded): the same command gets the same answer everywhere.
+    """
+    try:
+        struct.pack("<f", value)
+    except OverflowError:
+        return INF if value > 0 else -INF
+    except Exception:  # noqa: BLE001 - not a number (struct.error; MicroPython: TypeError)
+        return NAN
+    return value
 
 
 def decode_rate(value):
@@ -220,8 +262,9 @@ def encode_command(entries):
     module: 20 modules make a 177-byte frame). The set point's unit depends on
     the mode: force [N], length [m], PWM fraction [-1, 1]; ignored in hold.
     ``rate`` is the feed-forward extension rate [m/s] of force mode (0 for
-    none; see :func:`encode_rate`). Non-finite set points are sent as given;
-    the module rejects them (STATUS_REJECTED).
+    none; see :func:`encode_rate`). Non-finite set points are sent as given,
+    numbers beyond float32 as infinities (:func:`wire_float`); the module
+    rejects them (STATUS_REJECTED).
     """
     if len(entries) > MAX_SLOTS:
         raise ValueError(f"{len(entries)} entries; at most {MAX_SLOTS} modules")
@@ -233,7 +276,9 @@ def encode_command(entries):
         if mode not in MODE_NAMES:
             raise ValueError(f"mode {mode!r} is not one of {sorted(MODE_NAMES)!r}")
         seen.append(slot)
-        parts.append(struct.pack(_COMMAND_ENTRY, slot, mode, setpoint, encode_rate(rate)))
+        parts.append(
+            struct.pack(_COMMAND_ENTRY, slot, mode, wire_float(setpoint), encode_rate(rate))
+        )
     return b"".join(parts)
 
 
@@ -316,7 +361,13 @@ def decode_reset_faults(body):
 
 
 def encode_heartbeat(host_time_ms):
-    """Keeps the modules' watchdogs fed when no command is due; host time [ms]."""
+    """A sign of life from the host, host time [ms].
+
+    It keeps a module from re-joining (any valid host frame does) but does not
+    feed its command watchdog: only a valid command does, so a host that sends
+    heartbeats and no commands sees its modules hold (PWM 0) after the
+    watchdog time.
+    """
     return _pack(_HEARTBEAT, (host_time_ms & 0xFFFFFFFF,))
 
 
@@ -481,19 +532,30 @@ class HostLink:
         self.robot_id = robot_id
         self.epoch_nonce = bytes(epoch_nonce)
         self.seq = first_seq - 1  # last sequence number used
-        # slot -> (session nonce, ReplayGuard of the module's frames). A new
-        # welcome's session waits in `pending` until the module's first frame
-        # under it, and the current one stays valid until then, so a replayed
-        # hello (which anyone can send) does not cut a working module off.
+        self.epochs = 1  # epochs of this run: a new one when the sequence numbers run out
+        # slot -> (session nonce, ReplayGuard of the module's frames)
         self.sessions = {}
-        self.pending = {}
+        # slot -> offers outstanding, each [freshness, number, module nonce, session
+        # nonce, ReplayGuard] (see the module docstring's join handshake)
+        self.offers = {}
+        self._offers_made = 0
         self.rejected = 0  # frames that failed the checks
 
     def seal(self, msg_type, body):
-        """A host frame with the next sequence number."""
+        """A host frame with the next sequence number (a new epoch once they run out)."""
+        if self.seq >= MAX_SEQ:
+            self._new_epoch()
         self.seq += 1
         binding = b"" if msg_type in UNBOUND_MESSAGES else self.epoch_nonce
         return seal(self.signer, msg_type, self.robot_id, HOST_ID, self.seq, body, binding)
+
+    def _new_epoch(self):
+        # The tag under the key of the last nonce: a stranger cannot predict it, and
+        # a chain of tags does not come back to a nonce of this run (TAG_SIZE bytes,
+        # which is NONCE_SIZE).
+        self.epoch_nonce = self.signer.tag(b"next epoch" + self.epoch_nonce)[:NONCE_SIZE]
+        self.seq = 0
+        self.epochs += 1
 
     def command(self, entries):
         return self.seal(MSG_COMMAND, encode_command(entries))
@@ -502,13 +564,26 @@ class HostLink:
         """A stop frame (broadcast it STOP_REPEATS times; valid forever, see docstring)."""
         return self.seal(MSG_STOP, encode_stop(reason))
 
-    def welcome(self, mac, slot, module_nonce, session_nonce):
-        """Welcome frame for a hello; offers ``slot`` a new session.
+    def welcome(self, mac, slot, module_nonce, session_nonce, freshness=(0, 0)):
+        """Welcome frame for a hello: offers ``slot`` a session (see the join handshake).
 
-        ``session_nonce`` must be fresh and random for every welcome.
+        ``session_nonce`` must be fresh and random for every welcome; it is not
+        used when the hello (its ``module_nonce``) was answered before.
+        ``freshness``: (boot count, sequence number) of the hello.
         """
+        module_nonce = bytes(module_nonce)
+        offers = self.offers.get(slot, [])
+        earlier = [offer for offer in offers if offer[2] == module_nonce]
+        if earlier:
+            session_nonce = earlier[0][3]
         body = encode_welcome(mac, slot, module_nonce, self.epoch_nonce, session_nonce)
-        self.pending[slot] = (bytes(session_nonce), ReplayGuard())
+        if not earlier:
+            self._offers_made += 1
+            offer = [tuple(freshness), self._offers_made, module_nonce, bytes(session_nonce)]
+            offers.append(offer + [ReplayGuard()])
+            if len(offers) > MAX_OFFERS:
+                offers.remove(min(offers))  # the stalest hello; the oldest offer of equals
+            self.offers[slot] = offers
         return self.seal(MSG_WELCOME, body)
 
     def open(self, frame):
@@ -532,18 +607,23 @@ class HostLink:
             opened = unseal(self.signer, frame)
             body = None if opened is None else decode_body(msg_type, opened[4])
             return None if body is None else (msg_type, UNJOINED_ID, seq, body)
-        for table in (self.pending, self.sessions):
-            session = table.get(sender_id)
-            opened = None if session is None else unseal(self.signer, frame, session[0])
-            if opened is not None:
-                break
-        else:
+        session = self.sessions.get(sender_id)
+        opened = None if session is None else unseal(self.signer, frame, session[0])
+        offer = None
+        if opened is None:
+            for offer in self.offers.get(sender_id, ()):
+                opened = unseal(self.signer, frame, offer[3])
+                if opened is not None:
+                    session = (offer[3], offer[4])
+                    break
+        if opened is None:
             return None
         body = decode_body(msg_type, opened[4])
         if body is None or not session[1].accept(seq):
             return None
-        if table is self.pending:
-            self.sessions[sender_id] = self.pending.pop(sender_id)
+        if offer is not None:  # the module took this offer: the others are void
+            self.sessions[sender_id] = session
+            del self.offers[sender_id]
         return msg_type, sender_id, seq, body
 
 
@@ -572,11 +652,21 @@ class ModuleLink:
     def joined(self):
         return self.session_nonce is not None
 
+    @property
+    def exhausted(self):
+        """True once the sequence numbers are all but used up: say hello (they start
+        over in the new session) instead of sealing another frame."""
+        return self.seq >= MAX_SEQ - 1
+
     def hello(self, firmware_version, boot_count, nonce):
         """A hello frame; ``nonce`` must be fresh and random (8 bytes) for every call.
 
         Leaves the session: until the answering welcome, only stops are accepted.
+        The sequence numbers start over if they were exhausted: no frame of the
+        session left behind verifies in the next one.
         """
+        if self.exhausted:
+            self.seq = 0
         self.pending_nonce = bytes(nonce)
         self.session_nonce = None
         self.host_nonce = None
@@ -617,7 +707,7 @@ class ModuleLink:
             return None
         if msg_type in UNBOUND_MESSAGES:
             opened = unseal(self.signer, frame)
-        elif self.joined:
+        elif self.joined and seq > self.host_guard.last:  # stale: refused before the tag
             opened = unseal(self.signer, frame, self.host_nonce)
         else:
             return None

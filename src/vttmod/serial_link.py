@@ -17,7 +17,10 @@ Payloads (first byte = kind):
     SER_ARM_STOP   host -> master   a signed stop frame the master broadcasts
                                     STOP_REPEATS times on its own when the host link
                                     goes silent or its stop button is pressed
-    SER_LINK_STATS master -> host   uint32 counters, see LINK_STATS_FIELDS
+    SER_LINK_STATS master -> host   uint32 counters, see LINK_STATS_FIELDS; the
+                                    last two say whether the master still has its
+                                    setup (peers, armed stop): after a reset of the
+                                    master it has neither, and the host sends both again
 """
 
 import struct
@@ -41,6 +44,8 @@ LINK_STATS_FIELDS = (
     "serial_bad_crc",
     "serial_oversize",
     "uptime_ms",
+    "peers",  # size of the peer table the host installed
+    "stop_armed",  # 1 once the host armed the failsafe stop (0 after a reset of the master)
 )
 _LINK_STATS = "<" + "I" * len(LINK_STATS_FIELDS)
 

@@ -7,7 +7,7 @@ import machine
 from firmware_rig import KEY, MODULE_MAC, ROBOT, TARE, Rig
 
 from vttfw.hw import Clock, QuadratureCounter
-from vttfw.member import HELLO_PERIOD_MS, REJOIN_MS, REST_TICKS
+from vttfw.member import FRAMES_PER_POLL, HELLO_PERIOD_MS, REJOIN_MS, REST_TICKS
 from vttmod import protocol as p
 from vttmod.modes import (
     MODE_FORCE,
@@ -153,6 +153,74 @@ def test_replayed_duplicated_forged_and_garbage_frames_change_nothing():
     rig.run(10)
     assert rig.firmware.module.loop.length_setpoint == 1.375
     assert rig.firmware.errors == 0
+
+
+def test_a_flood_of_forged_frames_cannot_starve_the_loop_and_the_watchdog_still_holds():
+    rig = Rig(watchdog_periods=3)
+    rig.join()
+    rig.command(MODE_PWM, 0.5)
+    rig.run(10)
+    assert rig.pwm > 0
+    forged = p.HostLink(b"not the robot key", ROBOT, b"epoch-01", first_seq=p.MAX_SEQ - 5000)
+    for _ in range(3000):  # newer than anything: each costs a tag check
+        rig.deliver(forged.command([(2, MODE_PWM, 0.9, 0.0)]))
+    ticks = rig.firmware.ticks
+    rig.run(60)
+    assert rig.firmware.ticks - ticks >= 5  # one tick per 10 ms, flood or not
+    assert rig.pwm == 0.0 and rig.firmware.module.status & STATUS_WATCHDOG
+    assert len(rig.board.radio.espnow.inbox) >= 3000 - 60 * FRAMES_PER_POLL
+
+
+def test_an_exception_in_the_loop_stops_the_motor_and_the_member_holds():
+    rig = Rig(watchdog_periods=1000)
+    rig.join()
+    rig.command(MODE_PWM, 0.5)
+    rig.run(20)
+    assert rig.pwm > 0.4
+
+    def broken():
+        raise OSError("counter unit failed")
+
+    rig.board.counter.value = broken
+    rig.run(20)  # poll raises nothing
+    assert rig.pwm == 0.0 and rig.firmware.module.mode == MODE_HOLD
+    assert rig.firmware.faults >= 1 and isinstance(rig.firmware.last_fault, OSError)
+    del rig.board.counter.value
+    rig.run(20)
+    assert rig.pwm == 0.0  # holds until told otherwise
+    rig.command(MODE_PWM, 0.5)
+    rig.run(20)
+    assert rig.pwm > 0.4
+
+
+def test_the_motor_is_stopped_when_the_loop_itself_ends():
+    rig = Rig(watchdog_periods=1000)
+    rig.join()
+    rig.command(MODE_PWM, 0.5)
+    rig.run(20)
+    assert rig.pwm > 0.4
+
+    def interrupted(ms):
+        rig.t += ms
+        raise KeyboardInterrupt
+
+    try:
+        rig.firmware.run(interrupted)
+    except KeyboardInterrupt:
+        pass
+    assert rig.pwm == 0.0
+
+
+def test_a_module_whose_sequence_numbers_run_out_rejoins_without_a_fault():
+    rig = Rig(watchdog_periods=1000)
+    rig.join()
+    rig.firmware.link.seq = p.MAX_SEQ - 3
+    rig.run(100)
+    assert rig.firmware.faults == 0 and not rig.firmware.link.joined
+    rig.join()
+    rig.run(40)
+    states = rig.states()
+    assert states and rig.firmware.link.seq < 100 and rig.firmware.faults == 0
 
 
 def test_module_rejoins_after_a_second_without_host_frames():

@@ -10,6 +10,7 @@ from vttmod import protocol as p
 from vttmod.auth import ReplayGuard, Signer, hmac_sha256, tags_equal
 from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH, MODE_PWM, STATUS_WATCHDOG
 from vttmod.serial_link import (
+    LINK_STATS_FIELDS,
     SER_ARM_STOP,
     SER_LINK_STATS,
     SER_PEERS,
@@ -335,7 +336,7 @@ def test_serial_decoder_drops_bad_crc_and_oversize_then_recovers():
 def test_master_messages_round_trip():
     frame = p.HostLink(KEY, ROBOT, EPOCH).stop()
     macs = [bytes([i] * 6) for i in range(20)]
-    counters = tuple(range(1, 9))
+    counters = tuple(range(1, len(LINK_STATS_FIELDS) + 1))
     assert decode_serial_message(encode_radio_tx(MAC, frame, 3)) == (SER_RADIO_TX, (MAC, 3, frame))
     assert decode_serial_message(encode_radio_rx(MAC, -67, frame)) == (
         SER_RADIO_RX,
@@ -377,6 +378,71 @@ def test_a_replayed_hello_does_not_cut_off_a_working_module():
     hello = host.open(recorded_hello)  # replayed by a stranger: the host offers a new session
     host.welcome(MAC, 3, hello[3][3], b"sessionX")
     assert host.open(module.state(2, 0.0, 0.0, MODE_HOLD, 0, 2)) is not None
+
+
+def recorded_hellos(count):
+    """Hellos of earlier boots of the module at MAC, as a stranger recorded them."""
+    old = p.ModuleLink(KEY, ROBOT, MAC)
+    return [old.hello(0x0102, boot, b"old-%04d" % boot) for boot in range(1, count + 1)]
+
+
+def answer(host, frame, session):
+    """The host's welcome to a hello frame, as the bridge sends it."""
+    msg_type, _slot, seq, (mac, _firmware, boots, nonce) = host.open(frame)
+    assert msg_type == p.MSG_HELLO
+    return host.welcome(mac, 3, nonce, session, freshness=(boots, seq))
+
+
+def test_hellos_replayed_between_the_welcome_and_the_first_state_do_not_cut_the_module_off():
+    for replays in (1, p.MAX_OFFERS, 3 * p.MAX_OFFERS):
+        host = p.HostLink(KEY, ROBOT, EPOCH)
+        module = p.ModuleLink(KEY, ROBOT, MAC)
+        hello = module.hello(0x0102, 50, b"nonce-50")
+        welcome = answer(host, hello, b"session1")
+        for i, old in enumerate(recorded_hellos(replays)):  # in the join window
+            answer(host, old, b"replay%02d" % i)
+        answer(host, hello, b"unused!!")  # the module's own hello again: same offer
+        assert module.open(welcome) is not None
+        assert host.open(module.state(1, 0.0, 0.0, MODE_HOLD, 0, 1)) is not None, replays
+        assert host.open(module.state(2, 0.0, 0.0, MODE_HOLD, 0, 2)) is not None
+        assert 3 not in host.offers  # the session is taken: the replays' offers are void
+
+
+def test_a_module_whose_sequence_numbers_run_out_rejoins_and_starts_over():
+    host, module = joined_pair(slot=3)
+    module.seq = p.MAX_SEQ - 2
+    assert host.open(module.state(1, 0.0, 0.0, MODE_HOLD, 0, 1)) is not None
+    assert module.exhausted
+    hello = module.hello(0x0102, 5, b"nonce-02")
+    assert p.parse_header(hello)[3] == 1  # starts over
+    assert module.open(answer(host, hello, b"session2")) is not None
+    opened = host.open(module.state(2, 0.0, 0.0, MODE_HOLD, 0, 2))
+    assert opened is not None and opened[2] == 2
+
+
+def test_a_host_whose_sequence_numbers_run_out_starts_a_new_epoch_the_modules_rejoin():
+    host, module = joined_pair(slot=3)
+    host.seq = p.MAX_SEQ - 1
+    assert module.open(host.command([(3, MODE_PWM, 0.5, 0.0)])) is not None
+    epoch = host.epoch_nonce
+    frame = host.command([(3, MODE_PWM, 0.4, 0.0)])  # no exception: a new epoch
+    assert p.parse_header(frame)[3] == 1 and host.epoch_nonce != epoch and host.epochs == 2
+    assert module.open(frame) is None  # bound to the new epoch: the module holds, then rejoins
+    assert module.open(host.stop()) is not None  # stops still get through
+    hello = module.hello(0x0102, 5, b"nonce-02")
+    assert module.open(answer(host, hello, b"session2")) is not None
+    assert module.open(host.command([(3, MODE_PWM, 0.25, 0.0)]))[2] == [(3, MODE_PWM, 0.25, 0.0)]
+
+
+def test_set_points_beyond_float32_travel_as_infinities_and_bad_rates_as_nan():
+    body = p.encode_command(
+        [(0, MODE_FORCE, 1e39, 1e308), (1, MODE_LENGTH, -1e300, -1e308), (2, MODE_PWM, None, "x")]
+    )
+    entries = p.decode_command(body)
+    assert entries[0][2] == float("inf") and entries[1][2] == float("-inf")
+    assert entries[2][2] != entries[2][2] and entries[2][3] != entries[2][3]  # NaN
+    assert close(entries[0][3], 32767 * p.RATE_UNIT) and close(entries[1][3], -32767 * p.RATE_UNIT)
+    assert p.encode_rate(float("inf")) == p.RATE_NAN and p.encode_rate(0.5) == 5000
 
 
 def test_nan_pwm_is_reported_as_zero():

@@ -11,9 +11,15 @@ the robot as in the simulator.
   welcome (slot = its index in the robot file) until every module has
   answered with a state. Hellos later on (a module rebooted, or lost the host)
   are answered the same way at any time.
+- Master setup: whenever the master's link statistics (sent at its boot and
+  every second) say it lacks the peer table or the armed stop (it reset), the
+  bridge sends both again: within a round trip of a master's reboot.
 - ``write``: one batched command frame for every member per call (members
   left out keep their last command: the modules' watchdogs need a command
-  every period).
+  every period). Set points the modules refuse (not finite, out of range,
+  beyond float32) are sent and refused by the module (``STATUS_REJECTED``, the
+  last valid command kept), as in the simulator; a write that raises changes
+  no member's remembered command.
 - ``read``: the latest state per member; lengths from the module's length
   counts with its ``metres_per_count``. A member whose latest state is older
   than ``state_timeout`` raises :class:`vtt.errors.ModuleTimeout` saying
@@ -54,6 +60,7 @@ STATE_TIMEOUT = 0.2  # [s] 10 reports at 50 Hz: a few lost frames are not a dead
 DISCOVERY_TIMEOUT = 5.0  # [s] boot + hellos every 200 ms + radio retries
 POLL_STEP = 0.01  # [s] granularity of waiting for discovery
 COMMAND_HISTORY = 256  # command send times kept for round-trip measurement
+UNKNOWN_HELLOS_KEPT = 20  # strangers' MACs counted (a flood of spoofed MACs is not kept)
 GAIN_KEYS = ("force_kp", "force_ki", "length_kp", "length_ki")  # what GAINS frames carry
 
 
@@ -111,7 +118,6 @@ class _Member:
     round_trips: list[float] = field(default_factory=list)
     welcomes: int = 0
     boot_count: int | None = None
-    hello_nonce: bytes = b""  # of the hello answered last
 
 
 class HardwareBackend(Backend):
@@ -172,9 +178,16 @@ class HardwareBackend(Backend):
         self._port_name = port
         self._start = self.clock.now()
         self._deadline = self._start
-        self._send(s.encode_peers([m.mac for m in self.robot.modules]))
-        self._send(s.encode_arm_stop(self.link.stop(p.STOP_HOST_FAILSAFE)))
+        self._failsafe_stop = self.link.stop(p.STOP_HOST_FAILSAFE)
+        self.master_setups = 0  # times the peer table and the armed stop were sent
+        self._set_up_master()
         self._discover(discovery_timeout)
+
+    def _set_up_master(self) -> None:
+        """Give the master its peer table and its armed failsafe stop (module docstring)."""
+        self.master_setups += 1
+        self._send(s.encode_peers([m.mac for m in self.robot.modules]))
+        self._send(s.encode_arm_stop(self._failsafe_stop))
 
     # --- serial -----------------------------------------------------------------------
     def _send(self, payload: bytes) -> bool:
@@ -220,6 +233,10 @@ class HardwareBackend(Backend):
         kind, fields = message
         if kind == s.SER_LINK_STATS:
             self.master_stats = dict(zip(s.LINK_STATS_FIELDS, fields, strict=True))
+            if not self.master_stats["stop_armed"] or self.master_stats["peers"] != len(
+                self.robot.modules
+            ):
+                self._set_up_master()
             return
         if kind != s.SER_RADIO_RX:
             return
@@ -229,25 +246,26 @@ class HardwareBackend(Backend):
             return
         msg_type, slot, seq, body = opened
         if msg_type == p.MSG_HELLO:
-            self._welcome(mac, body)
+            self._welcome(mac, seq, body)
         elif msg_type == p.MSG_STATE and slot in self._by_slot:
             self._state(self._by_slot[slot], seq, body, now)
 
-    def _welcome(self, radio_mac: bytes, hello: tuple) -> None:
+    def _welcome(self, radio_mac: bytes, seq: int, hello: tuple) -> None:
+        """Answer a hello; a replayed one only adds an offer (see ``HostLink.welcome``)."""
         mac, _firmware, boot_count, nonce = hello
         slot = self.robot.slot_of_mac(mac)
         if slot is None or bytes(radio_mac) != bytes(mac):
             key = format_mac(mac)
-            self.unknown_hellos[key] = self.unknown_hellos.get(key, 0) + 1
+            if key in self.unknown_hellos or len(self.unknown_hellos) < UNKNOWN_HELLOS_KEPT:
+                self.unknown_hellos[key] = self.unknown_hellos.get(key, 0) + 1
             return
         member = self._by_slot[slot]
-        if nonce == member.hello_nonce:
-            return  # a duplicate: a second welcome would replace the session offered
-        member.hello_nonce = bytes(nonce)
         member.welcomes += 1
         member.boot_count = boot_count
-        member.last_seq = None  # the module's sequence numbers restart with a hello
-        self._radio(mac, self.link.welcome(mac, slot, nonce, os.urandom(p.NONCE_SIZE)))
+        welcome = self.link.welcome(
+            mac, slot, nonce, os.urandom(p.NONCE_SIZE), freshness=(boot_count, seq)
+        )
+        self._radio(mac, welcome)
 
     def _state(self, member: _Member, seq: int, body: tuple, now: float) -> None:
         counts, force, pwm, mode, status, command_seq, time_ms = body
@@ -322,11 +340,10 @@ class HardwareBackend(Backend):
             raise BackendError(
                 f"commands for unknown members {sorted(unknown)}; members: {list(self._names)}"
             )
-        self._commands.update(commands)
-        entries = [
-            (self._members[name].slot,) + command.wire() for name, command in self._commands.items()
-        ]
+        merged = {**self._commands, **commands}
+        entries = [(self._members[name].slot,) + command.wire() for name, command in merged.items()]
         frame = self.link.command(entries)
+        self._commands = merged  # only once the frame is built: a refused write changes nothing
         self._sent_at[self.link.seq] = self.clock.now()
         while len(self._sent_at) > COMMAND_HISTORY:
             self._sent_at.popitem(last=False)
