@@ -335,6 +335,10 @@ class Emulator:
         self.port = os.ttyname(self._pty_slave)
         self.serial = _PtySerial(self, self._pty_master)
         self._master_ms = 0
+        self.reset_master()
+
+    def reset_master(self) -> None:
+        """Reboot the master: a new program that has lost its peer table and armed stop."""
         self.master = MasterFirmware(
             MasterBoard(
                 machine=_button_machine(),
