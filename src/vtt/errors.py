@@ -6,6 +6,8 @@ who do not know about VTT. Messages name the offending entry and what would be
 valid.
 """
 
+import reprlib
+
 
 class VttError(Exception):
     """Base class of every error VTT raises on purpose."""
@@ -91,3 +93,29 @@ def require(module: str, extra: str):
         raise MissingDependencyError(
             f"'{module}' is not installed; install it with `pip install vtt-robot[{extra}]`"
         ) from exc
+
+
+def shorten(value: object, limit: int = 60) -> str:
+    """``repr(value)`` cut to about ``limit`` characters, for error messages.
+
+    Input values are never printed whole: a value from a file can be a
+    thousand-digit integer, a 20,000-deep list or the expansion of a YAML alias
+    bomb. Nested containers are summarised (``reprlib``), and a repr that fails
+    (an integer too long to print) is replaced by a description.
+    """
+    short = reprlib.Repr()
+    short.maxlevel, short.maxstring, short.maxother, short.maxlong = 2, limit, limit, limit
+    short.maxlist = short.maxtuple = short.maxdict = short.maxset = 4
+    try:
+        text = short.repr(value)
+    except Exception:  # noqa: BLE001 - e.g. ValueError: an int beyond the digits limit
+        if isinstance(value, int):
+            return f"<integer of about {int(value.bit_length() * 0.30103) + 1} digits>"
+        return f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def clip(text: str, limit: int = 120) -> str:
+    """``text`` on one line, cut to ``limit`` characters (for messages quoting other errors)."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."

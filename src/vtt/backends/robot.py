@@ -26,9 +26,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import yaml
-
-from vtt.errors import BackendError
+from vtt.errors import BackendError, clip, shorten
+from vtt.files import load_file, read_text
 from vttmod.module import ModuleConfig
 from vttmod.protocol import MAC_SIZE, MAX_SLOTS
 from vttmod.sensing import METRES_PER_COUNT
@@ -51,7 +50,7 @@ def parse_mac(text: Any) -> bytes:
         mac = b""
     if len(parts) != MAC_SIZE or len(mac) != MAC_SIZE or any(len(p) != 2 for p in parts):
         raise RobotFileError(
-            f"bad MAC address {text!r}; write six hex pairs, e.g. 24:0a:c4:00:00:01"
+            f"bad MAC address {shorten(text)}; write six hex pairs, e.g. 24:0a:c4:00:00:01"
         )
     return mac
 
@@ -88,7 +87,7 @@ class Robot:
 
     def __post_init__(self) -> None:
         if not 0 <= self.robot_id <= 255:
-            raise RobotFileError(f"robot_id {self.robot_id!r} is not in 0..255")
+            raise RobotFileError(f"robot_id {shorten(self.robot_id)} is not in 0..255")
         if not 0 < len(self.modules) <= MAX_SLOTS:
             raise RobotFileError(
                 f"{len(self.modules)} modules; a master serves 1..{MAX_SLOTS} (ESP-NOW peers)"
@@ -98,7 +97,7 @@ class Robot:
         for what, values in (("member", members), ("MAC", macs)):
             repeated = sorted({v for v in values if values.count(v) > 1})
             if repeated:
-                raise RobotFileError(f"{what} repeated in the robot file: {repeated}")
+                raise RobotFileError(f"{what} repeated in the robot file: {shorten(repeated)}")
 
     @property
     def member_names(self) -> tuple[str, ...]:
@@ -115,7 +114,7 @@ class Robot:
             if module.member == member:
                 return module
         raise RobotFileError(
-            f"no module drives member {member!r}; members: {list(self.member_names)}"
+            f"no module drives member {shorten(member)}; members: {list(self.member_names)}"
         )
 
     def read_key(self) -> bytes:
@@ -133,25 +132,28 @@ def robot_from_dict(data: Any, base: Path | None = None) -> Robot:
         raise RobotFileError(f"a robot file is a mapping, got {type(data).__name__}")
     unknown = [key for key in data if key not in TOP_KEYS]
     if unknown:
-        raise RobotFileError(f"unknown keys {unknown} in the robot file; valid: {list(TOP_KEYS)}")
+        raise RobotFileError(
+            f"unknown keys {shorten(unknown)} in the robot file; valid: {list(TOP_KEYS)}"
+        )
     if data.get("format") != FORMAT:
-        raise RobotFileError(f"robot file format {data.get('format')!r}; expected {FORMAT!r}")
+        found = shorten(data.get("format"))
+        raise RobotFileError(f"robot file format {found}; expected {FORMAT!r}")
     robot_id = data.get("robot_id")
     if isinstance(robot_id, bool) or not isinstance(robot_id, int):
-        raise RobotFileError(f"robot_id must be an integer in 0..255, got {robot_id!r}")
+        raise RobotFileError(f"robot_id must be an integer in 0..255, got {shorten(robot_id)}")
     modules_data = data.get("modules")
     if not isinstance(modules_data, Mapping):
         raise RobotFileError("the robot file needs `modules:`, a mapping of MAC -> {member: ...}")
     modules = []
     for mac_text, entry in modules_data.items():
-        where = f"module {mac_text!r}"
+        where = f"module {shorten(mac_text)}"
         if not isinstance(entry, Mapping) or not isinstance(entry.get("member"), str):
-            raise RobotFileError(f"{where} needs `member: NAME`, got {entry!r}")
+            raise RobotFileError(f"{where} needs `member: NAME`, got {shorten(entry)}")
         config = {k: v for k, v in entry.items() if k != "member"}
         try:
             ModuleConfig(**config)
         except ValueError as exc:
-            raise RobotFileError(f"{where}: {exc}") from exc
+            raise RobotFileError(f"{where}: {clip(str(exc))}") from exc
         modules.append(RobotModule(parse_mac(mac_text), entry["member"], config))
     key_file = data.get("key_file")
     if key_file is not None:
@@ -165,25 +167,19 @@ def robot_from_dict(data: Any, base: Path | None = None) -> Robot:
 def load_robot(path: str | Path) -> Robot:
     """Read a robot file (YAML or JSON)."""
     path = Path(path)
+    data = load_file(path, RobotFileError, "robot file")
     try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise RobotFileError(f"cannot read robot file {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise RobotFileError(f"robot file {path} is not valid YAML: {exc}") from exc
-    return robot_from_dict(data, path.parent)
+        return robot_from_dict(data, path.parent)
+    except RobotFileError as exc:
+        raise RobotFileError(f"robot file {path}: {exc}") from None
 
 
 def read_key(path: str | Path) -> bytes:
     """The robot key in ``path`` (hex text, as ``keygen`` writes it)."""
     path = Path(path)
+    text = read_text(path, RobotFileError, "key file (make one with `vtt firmware keygen PATH`)")
     try:
-        text = path.read_text().strip()
-        key = bytes.fromhex(text)
-    except OSError as exc:
-        raise RobotFileError(
-            f"cannot read key file {path}: {exc.strerror}; make one with `vtt firmware keygen PATH`"
-        ) from exc
+        key = bytes.fromhex(text.strip())
     except ValueError as exc:
         raise RobotFileError(f"key file {path} is not hex text") from exc
     if len(key) < 16:
@@ -200,7 +196,16 @@ def keygen(path: str | Path, overwrite: bool = False) -> Path:
             "one (pass overwrite=True / --force to replace it)"
         )
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, stat.S_IRUSR | stat.S_IWUSR)
-    with os.fdopen(fd, "w") as f:
-        f.write(os.urandom(KEY_SIZE).hex() + "\n")
+    # A new file, private from its first byte, then renamed over the old one: an existing
+    # file keeps its mode when truncated, and a world-readable old key would leave the new
+    # secret readable too.
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.new")
+    fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, stat.S_IRUSR | stat.S_IWUSR)
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(os.urandom(KEY_SIZE).hex() + "\n")
+        os.replace(temporary, path)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
     return path

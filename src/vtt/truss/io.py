@@ -14,7 +14,8 @@ from typing import Any
 
 import yaml
 
-from vtt.errors import TrussError, TrussFileError
+from vtt.errors import TrussError, TrussFileError, clip, shorten
+from vtt.files import parse_text, read_text
 from vtt.truss.model import Member, Node, Truss
 from vtt.truss.parameters import MEMBER_AXIAL_STIFFNESS
 
@@ -27,7 +28,9 @@ MEMBER_KEYS = ("nodes", "mass", "length", "force", "stiffness")
 def _check_keys(entry: Mapping[str, Any], valid: tuple[str, ...], where: str) -> None:
     for key in entry:
         if key not in valid:
-            raise TrussFileError(f"unknown key '{key}' in {where}; valid keys: {list(valid)}")
+            raise TrussFileError(
+                f"unknown key {shorten(key, 40)} in {where}; valid keys: {list(valid)}"
+            )
 
 
 def _mapping(value: Any, where: str) -> Mapping[str, Any]:
@@ -42,25 +45,25 @@ def truss_from_dict(data: Any) -> Truss:
     _check_keys(data, TOP_KEYS, "the truss file")
     fmt = data.get("format", FORMAT)
     if fmt != FORMAT:
-        raise TrussFileError(f"unsupported format {fmt!r}; this version reads {FORMAT!r}")
+        raise TrussFileError(f"unsupported format {shorten(fmt)}; this version reads {FORMAT!r}")
     for key in ("nodes", "members"):
         if key not in data:
             raise TrussFileError(f"the truss file has no '{key}' section")
     nodes = []
     for name, entry in _mapping(data["nodes"], "'nodes'").items():
-        entry = _mapping(entry, f"node '{name}'")
-        _check_keys(entry, NODE_KEYS, f"node '{name}'")
+        entry = _mapping(entry, f"node {shorten(str(name))}")
+        _check_keys(entry, NODE_KEYS, f"node {shorten(str(name))}")
         if "position" not in entry:
-            raise TrussFileError(f"node '{name}' has no 'position'")
+            raise TrussFileError(f"node {shorten(str(name))} has no 'position'")
         nodes.append(
             Node(str(name), entry["position"], entry.get("mass", 0.0), entry.get("support"))
         )
     members = []
     for name, entry in _mapping(data["members"] or {}, "'members'").items():
-        entry = _mapping(entry, f"member '{name}'")
-        _check_keys(entry, MEMBER_KEYS, f"member '{name}'")
+        entry = _mapping(entry, f"member {shorten(str(name))}")
+        _check_keys(entry, MEMBER_KEYS, f"member {shorten(str(name))}")
         if "nodes" not in entry:
-            raise TrussFileError(f"member '{name}' has no 'nodes'")
+            raise TrussFileError(f"member {shorten(str(name))} has no 'nodes'")
         members.append(
             Member(
                 str(name),
@@ -134,18 +137,14 @@ def dumps_truss(truss: Truss, fmt: str = "yaml") -> str:
 
 
 def loads_truss(text: str, fmt: str = "yaml") -> Truss:
-    """Parse a truss from a YAML or JSON string."""
-    try:
-        data = json.loads(text) if fmt == "json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise TrussFileError(f"cannot parse the truss file as {fmt.upper()}: {first}") from exc
+    """Parse a truss from a YAML or JSON string (what :mod:`vtt.files` refuses, refused)."""
+    data = parse_text(text, fmt, TrussFileError, "the truss file")
     try:
         return truss_from_dict(data)
     except TrussError:
         raise
-    except (TypeError, ValueError, AttributeError) as exc:
-        raise TrussFileError(f"malformed truss file: {exc}") from exc
+    except (TypeError, ValueError, AttributeError, OverflowError) as exc:
+        raise TrussFileError(f"malformed truss file: {clip(str(exc))}") from exc
 
 
 def _format_of(path: Path) -> str:
@@ -161,10 +160,7 @@ def load_truss(path: str | Path) -> Truss:
     """Read a truss file (.yaml, .yml or .json)."""
     path = Path(path)
     fmt = _format_of(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise TrussFileError(f"cannot read '{path}': {exc.strerror or exc}") from exc
+    text = read_text(path, TrussFileError, "truss file")
     try:
         return loads_truss(text, fmt)
     except TrussError as exc:

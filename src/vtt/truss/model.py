@@ -19,21 +19,28 @@ from vtt.errors import (
     TrussError,
     UnknownMemberError,
     UnknownNodeError,
+    shorten,
 )
 from vtt.truss import parameters
 
 FREE = (False, False, False)
 PINNED = (True, True, True)
 ZERO_LENGTH_TOL = 1e-9  # [m] members shorter than this are refused as zero-length
+# Largest magnitude of any number of a truss, in SI units [m, kg, N, N/m]: far beyond any
+# truss robot, and small enough that squares and sums over thousands of members stay finite
+# (coordinates of 1e308 would give infinite lengths).
+MAGNITUDE_LIMIT = 1e9
 
 
 def _finite(value: float, what: str) -> float:
     try:
         out = float(value)
-    except (TypeError, ValueError) as exc:
-        raise TrussError(f"{what} must be a number, got {value!r}") from exc
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise TrussError(f"{what} must be a number, got {shorten(value)}") from exc
     if not math.isfinite(out):
-        raise TrussError(f"{what} must be finite, got {value!r}")
+        raise TrussError(f"{what} must be finite, got {shorten(value)}")
+    if abs(out) > MAGNITUDE_LIMIT:
+        raise TrussError(f"{what} must be within ±{MAGNITUDE_LIMIT:g}, got {shorten(value)}")
     return out
 
 
@@ -41,7 +48,7 @@ def _vector3(value: Iterable[float], what: str) -> tuple[float, float, float]:
     try:
         items = list(value)
     except TypeError as exc:
-        raise TrussError(f"{what} must be a list of 3 numbers, got {value!r}") from exc
+        raise TrussError(f"{what} must be a list of 3 numbers, got {shorten(value)}") from exc
     if len(items) != 3:
         raise TrussError(f"{what} must have 3 components (x, y, z), got {len(items)}")
     x, y, z = (_finite(v, what) for v in items)
@@ -53,11 +60,15 @@ def _interval(value: Sequence[float], what: str, low_ok: float = -math.inf) -> t
     try:
         lo, hi = value
     except (TypeError, ValueError) as exc:
-        raise TrussError(f"{what} must be a pair [min, max], got {value!r}") from exc
-    lo = -math.inf if lo is None else float(lo)
-    hi = math.inf if hi is None else float(hi)
-    if math.isnan(lo) or math.isnan(hi):
-        raise TrussError(f"{what} must not be NaN, got {value!r}")
+        raise TrussError(f"{what} must be a pair [min, max], got {shorten(value)}") from exc
+    try:
+        lo = -math.inf if lo is None or lo == -math.inf else _finite(lo, what)
+        hi = math.inf if hi is None or hi == math.inf else _finite(hi, what)
+    except TrussError:
+        raise TrussError(
+            f"{what} must be numbers within ±{MAGNITUDE_LIMIT:g} or null (unbounded), "
+            f"got {shorten(value)}"
+        ) from None
     if lo > hi:
         raise TrussError(f"{what} has min > max ({lo} > {hi}); give [min, max] with min <= max")
     if lo < low_ok:
@@ -77,7 +88,8 @@ def _support(value: object, what: str) -> tuple[bool, bool, bool]:
     ):
         return (bool(value[0]), bool(value[1]), bool(value[2]))
     raise TrussError(
-        f"{what} must be 'free', 'pinned' or three booleans [fix_x, fix_y, fix_z], got {value!r}"
+        f"{what} must be 'free', 'pinned' or three booleans [fix_x, fix_y, fix_z], "
+        f"got {shorten(value)}"
     )
 
 
@@ -99,8 +111,8 @@ class Node:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise TrussError(f"node name must be a non-empty string, got {self.name!r}")
-        what = f"node '{self.name}'"
+            raise TrussError(f"node name must be a non-empty string, got {shorten(self.name)}")
+        what = f"node {shorten(self.name)}"
         object.__setattr__(self, "position", _vector3(self.position, f"{what} position"))
         mass = _finite(self.mass, f"{what} mass")
         if mass < 0:
@@ -140,14 +152,16 @@ class Member:
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
-            raise TrussError(f"member name must be a non-empty string, got {self.name!r}")
-        what = f"member '{self.name}'"
+            raise TrussError(f"member name must be a non-empty string, got {shorten(self.name)}")
+        what = f"member {shorten(self.name)}"
         try:
             a, b = self.nodes
         except (TypeError, ValueError) as exc:
-            raise TrussError(f"{what} nodes must be a pair [a, b], got {self.nodes!r}") from exc
+            raise TrussError(
+                f"{what} nodes must be a pair [a, b], got {shorten(self.nodes)}"
+            ) from exc
         if not isinstance(a, str) or not isinstance(b, str):
-            raise TrussError(f"{what} nodes must be node names, got {self.nodes!r}")
+            raise TrussError(f"{what} nodes must be node names, got {shorten(self.nodes)}")
         if a == b:
             raise TrussError(f"{what} is a self-loop: both ends are node '{a}'")
         object.__setattr__(self, "nodes", (a, b))
@@ -200,27 +214,27 @@ class Truss:
         node_index: dict[str, int] = {}
         for i, node in enumerate(nodes):
             if not isinstance(node, Node):
-                raise TrussError(f"nodes must be Node objects, got {node!r}")
+                raise TrussError(f"nodes must be Node objects, got {shorten(node)}")
             if node.name in node_index:
-                raise TrussError(f"node '{node.name}' is defined twice")
+                raise TrussError(f"node {shorten(node.name)} is defined twice")
             node_index[node.name] = i
         member_index: dict[str, int] = {}
         pairs: dict[frozenset[str], str] = {}
         for i, member in enumerate(members):
             if not isinstance(member, Member):
-                raise TrussError(f"members must be Member objects, got {member!r}")
+                raise TrussError(f"members must be Member objects, got {shorten(member)}")
             if member.name in member_index:
-                raise TrussError(f"member '{member.name}' is defined twice")
+                raise TrussError(f"member {shorten(member.name)} is defined twice")
             for end in member.nodes:
                 if end not in node_index:
                     raise UnknownNodeError(
-                        f"member '{member.name}' refers to unknown node '{end}'; "
-                        f"available nodes: {sorted(node_index)}"
+                        f"member {shorten(member.name)} refers to unknown node {shorten(end)}; "
+                        f"available nodes: {shorten(sorted(node_index), 120)}"
                     )
             pair = frozenset(member.nodes)
             if pair in pairs:
                 raise DuplicateMemberError(
-                    f"member '{member.name}' joins the same nodes {list(member.nodes)} "
+                    f"member {shorten(member.name)} joins the same nodes {list(member.nodes)} "
                     f"as member '{pairs[pair]}'"
                 )
             pairs[pair] = member.name
@@ -240,8 +254,9 @@ class Truss:
             length = float(np.linalg.norm(positions[a] - positions[b]))
             if length < ZERO_LENGTH_TOL:
                 raise TrussError(
-                    f"member '{member.name}' has zero length: nodes '{member.nodes[0]}' and "
-                    f"'{member.nodes[1]}' are at the same position"
+                    f"member {shorten(member.name)} has zero length: nodes "
+                    f"{shorten(member.nodes[0])} and {shorten(member.nodes[1])} are at the "
+                    "same position"
                 )
 
         load_array = np.zeros_like(positions)
@@ -249,9 +264,10 @@ class Truss:
         for node_name, value in (loads or {}).items():
             if node_name not in node_index:
                 raise UnknownNodeError(
-                    f"load on unknown node '{node_name}'; available nodes: {sorted(node_index)}"
+                    f"load on unknown node {shorten(node_name)}; "
+                    f"available nodes: {shorten(sorted(node_index), 120)}"
                 )
-            vec = _vector3(value, f"load on node '{node_name}'")
+            vec = _vector3(value, f"load on node {shorten(node_name)}")
             clean_loads[node_name] = vec
             load_array[node_index[node_name]] = vec
         set_(self, "_loads", clean_loads)
@@ -322,7 +338,8 @@ class Truss:
             return self._node_index[name]
         except (KeyError, TypeError):
             raise UnknownNodeError(
-                f"node '{name}' does not exist; available nodes: {list(self._node_index)}"
+                f"node {shorten(name)} does not exist; "
+                f"available nodes: {shorten(list(self._node_index), 120)}"
             ) from None
 
     def member_index(self, name: str) -> int:
@@ -330,7 +347,8 @@ class Truss:
             return self._member_index[name]
         except (KeyError, TypeError):
             raise UnknownMemberError(
-                f"member '{name}' does not exist; available members: {list(self._member_index)}"
+                f"member {shorten(name)} does not exist; "
+                f"available members: {shorten(list(self._member_index), 120)}"
             ) from None
 
     def node(self, name: str) -> Node:
