@@ -15,7 +15,8 @@ guess:
 - nesting deeper than :data:`MAX_DEPTH`;
 - YAML aliases that expand to more than :data:`MAX_NODES` values (an "alias
   bomb": a few lines of anchors that stand for billions of values);
-- JSON's non-standard ``NaN`` and ``Infinity``.
+- numbers beyond the float range (``1e400``, which the parsers would read as
+  infinity), and JSON's non-standard ``NaN`` and ``Infinity``.
 
 Values are checked by the callers (the truss model, the robot file...), whose
 messages show them shortened (:func:`vtt.errors.shorten`).
@@ -24,6 +25,7 @@ messages show them shortened (:func:`vtt.errors.shorten`).
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 from typing import Any
 
@@ -87,8 +89,26 @@ class _Loader(yaml.SafeLoader):
         _check_digits(str(node.value))
         return super().construct_yaml_int(node)
 
+    def construct_yaml_float(self, node: yaml.Node) -> float:
+        value = super().construct_yaml_float(node)
+        if math.isinf(value) and "inf" not in str(node.value).lower():
+            raise _Refused(f"{_overflow(node.value)} on line {node.start_mark.line + 1}")
+        return value
+
 
 _Loader.add_constructor("tag:yaml.org,2002:int", _Loader.construct_yaml_int)
+_Loader.add_constructor("tag:yaml.org,2002:float", _Loader.construct_yaml_float)
+
+
+def _overflow(text: str) -> str:
+    return f"the number {clip(text, 30)} is beyond the float range (write .inf or null)"
+
+
+def _json_float(text: str) -> float:
+    value = float(text)
+    if math.isinf(value):
+        raise _Refused(_overflow(text))
+    return value
 
 
 def _check_shape(root: Any, children: Any) -> None:
@@ -160,6 +180,7 @@ def _parse_json(text: str) -> Any:
         text,
         object_pairs_hook=_json_object,
         parse_int=lambda digits: int(_check_digits(digits)),
+        parse_float=_json_float,
         parse_constant=_json_constant,
     )
     _check_shape(data, _json_children)

@@ -2,8 +2,10 @@
 
 Every subcommand module has a ``register(subparsers)`` that adds its parser and
 sets ``func``; adding a command is adding a module and naming it in
-:data:`COMMANDS`. Every command reports bad input as one line on stderr and
-exits non-zero, never with a traceback.
+:data:`COMMANDS`. Every command reports bad input as one line on stderr
+(``vtt: error: ...``, at most 199 characters) and exits with status 2, never
+with a traceback; an unexpected error inside vtt is one line too, saying it is
+an internal error, with status 3.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import sys
 from collections.abc import Sequence
 
 from vtt.cli import calibrate, demo, firmware, fk, info, report, reproduce, sim, statics
-from vtt.cli.common import EXIT_BAD_INPUT, Parser
+from vtt.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR, Parser, error_line
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
@@ -45,10 +47,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - silence the exit-time flush
         return 0
     except (VttError, OSError) as exc:
-        message = " ".join(str(exc).split())  # one line, whatever the message holds
-        print(f"vtt: error: {message}", file=sys.stderr)
+        print(error_line(str(exc)), file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("vtt: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # noqa: BLE001 - a bug: one line that says so, not a traceback
+        detail = f"{type(exc).__name__}: {exc}"
+        print(
+            error_line(f"internal error, a bug in vtt (please report it): {detail}"),
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL_ERROR
     return 0

@@ -3,17 +3,23 @@
 from __future__ import annotations
 
 import argparse
+import json
+import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 import numpy as np
 
-from vtt.errors import VttError
+from vtt.errors import VttError, clip
 from vtt.truss.model import Truss
 
 #: Exit status for bad input (a file, an argument); the message is one line on stderr.
 EXIT_BAD_INPUT = 2
+#: Exit status for an unexpected error inside vtt (a bug); also one line, saying so.
+EXIT_INTERNAL_ERROR = 3
+#: Longest error line [characters]: values in it are shortened, never printed whole.
+MAX_ERROR_LINE = 199
 
 Handler = Callable[[argparse.Namespace], None]
 
@@ -22,7 +28,53 @@ class Parser(argparse.ArgumentParser):
     """An argument parser that reports a usage error as one line, not a usage block."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        line = error_line(f"{message} (see {self.prog} --help)", self.prog)
+        self.exit(EXIT_BAD_INPUT, line + "\n")
+
+
+def error_line(message: str, prog: str = "vtt") -> str:
+    """``prog: error: message`` on one line of at most MAX_ERROR_LINE characters."""
+    return clip(f"{prog}: error: {message}", MAX_ERROR_LINE)
+
+
+def non_negative_int(text: str) -> int:
+    """argparse type: an integer >= 0 (seeds: numpy refuses negative ones)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{clip(text, 40)!r} is not an integer") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{value} is negative; give an integer >= 0")
+    return value
+
+
+def finite_non_negative_float(text: str) -> float:
+    """argparse type: a finite number >= 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{clip(text, 40)!r} is not a number") from None
+    if not math.isfinite(value) or value < 0:
+        raise argparse.ArgumentTypeError(f"{clip(text, 40)} must be a finite number >= 0")
+    return value
+
+
+def json_text(data: Any) -> str:
+    """``data`` as JSON: non-finite floats (unbounded limits) become null, as in truss files.
+
+    JSON has no Infinity or NaN; Python's ``json`` would print them anyway.
+    """
+    return json.dumps(_finite_or_null(data), indent=2, allow_nan=False)
+
+
+def _finite_or_null(value: Any) -> Any:
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: _finite_or_null(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_finite_or_null(v) for v in value]
+    return value
 
 
 def add_command(

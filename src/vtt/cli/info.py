@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from typing import Any
 
-from vtt.cli.common import add_command, load_config_or_file
+from vtt.cli.common import add_command, json_text, load_config_or_file
 from vtt.truss.model import Truss
 
 
@@ -81,7 +80,7 @@ def print_info(truss: Truss, out=None) -> None:
 def cmd_info(args: argparse.Namespace) -> None:
     truss = load_config_or_file(args.truss)
     if args.json:
-        print(json.dumps(info_dict(truss), indent=2))
+        print(json_text(info_dict(truss)))
     else:
         print_info(truss)
 

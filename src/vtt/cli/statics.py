@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
-from vtt.cli.common import add_command, load_config_or_file, vec
+from vtt.cli.common import add_command, json_text, load_config_or_file, vec
 from vtt.truss.model import Truss
 
 
@@ -31,7 +30,7 @@ def cmd_statics(args: argparse.Namespace) -> None:
     truss = load_config_or_file(args.truss)
     data = statics_dict(truss, gravity=not args.no_gravity)
     if args.json:
-        print(json.dumps(data, indent=2))
+        print(json_text(data))
         return
     print(
         f"{truss.name}: statics {'with' if data['gravity'] else 'without'} gravity, "

@@ -39,6 +39,7 @@ from types import ModuleType
 from typing import Any, Protocol
 
 from vtt.errors import VttError
+from vtt.files import load_file
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP
 
@@ -266,10 +267,7 @@ def load_calibration(path: Path = CALIBRATION_FILE) -> dict[str, Any] | None:
     """The calibration record (``vtt calibrate``'s output), or None if there is none."""
     if not path.exists():
         return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ExperimentError(f"cannot read the calibration {path}: {exc}") from exc
+    return load_file(path, ExperimentError, "calibration", fmt="json")
 
 
 def calibrated_params(path: Path = CALIBRATION_FILE) -> TwinParams:
@@ -550,8 +548,8 @@ def load_results(out_dir: str | Path) -> tuple[dict[str, Any], list[TrialResult]
     path = Path(out_dir) / "results.json"
     if not path.exists():
         raise ExperimentError(f"no results in {out_dir}: {path} is missing; run vtt reproduce")
+    data = load_file(path, ExperimentError, "results", fmt="json")
     try:
-        data = json.loads(path.read_text())
         return data["meta"], [TrialResult.from_json(r) for r in data["trials"]]
     except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
         raise ExperimentError(f"cannot read {path}: {exc}") from exc
