@@ -290,9 +290,7 @@ def test_the_host_running_out_of_sequence_numbers_starts_a_new_epoch_and_the_mod
         bridge = backend.bridge
         bridge.link.seq = p.MAX_SEQ - 5
         hold = {name: MemberCommand.hold() for name in backend.member_names}
-        for _ in range(
-            round(2.0 / CONTROL_PERIOD)
-        ):  # write never raises
+        for _ in range(round(2.0 / CONTROL_PERIOD)):  # write never raises
             bridge.write(hold)
             bridge.advance(CONTROL_PERIOD)
         assert bridge.link.epochs == 2 and bridge.link.seq < 10**4
