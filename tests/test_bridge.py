@@ -17,8 +17,11 @@ from vttmod import protocol as p
 from vttmod import serial_link as s
 from vttmod.modes import MODE_LENGTH
 
-FUZZ = settings(
-    max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+FUZZ = settings(  # derandomised: the same examples on every CI run (the fuzzer explores)
+    derandomize=True,
+    max_examples=60,
+    deadline=None,
+    suppress_health_check=[HealthCheck.function_scoped_fixture],
 )
 TRUSS = configuration("tetrahedron")
 FREE = "m03"

@@ -217,7 +217,7 @@ class MemberFirmware:
         self.last_host_ms = now
         try:
             self._apply(msg_type, body, mac, now)
-        except Exception:  # a verified frame with values the module refuses (bad config)
+        except ValueError:  # a verified frame with values the module refuses (bad config)
             self.errors += 1
             return False
         return True

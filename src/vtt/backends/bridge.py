@@ -41,7 +41,7 @@ import math
 import os
 import time
 from collections import OrderedDict
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -125,7 +125,9 @@ class HardwareBackend(Backend):
 
     Args:
         robot: A :class:`~vtt.backends.robot.Robot` or the path of a robot file.
-        port: Serial port of the master (``/dev/ttyUSB0``, ``COM3``, a pty path).
+        port: Serial port of the master (``/dev/ttyUSB0``, ``COM3``, a pty path), or an
+            open port object (``in_waiting``, ``read``, ``write``, ``flush``, ``close``,
+            as pyserial's), e.g. an in-process loopback.
         key: The robot key; read from the robot file's ``key_file`` if None.
         members: Member names in truss order (default: the robot file's order);
             each must have a module in the robot file.
@@ -134,12 +136,14 @@ class HardwareBackend(Backend):
         timestep: The smallest control step [s] (the modules' report period).
         clock: A :class:`Clock`; real time by default.
         baudrate: Of the serial port.
+        nonces: ``nonces(n)`` gives ``n`` fresh random bytes (``os.urandom``; a seeded
+            source makes a simulated run repeatable).
     """
 
     def __init__(
         self,
         robot: Robot | str | Path,
-        port: str,
+        port: str | Any,
         key: bytes | None = None,
         *,
         members: tuple[str, ...] | None = None,
@@ -148,6 +152,7 @@ class HardwareBackend(Backend):
         timestep: float = 0.01,
         clock: Clock | None = None,
         baudrate: int = BAUDRATE,
+        nonces: Callable[[int], bytes] = os.urandom,
     ) -> None:
         self.robot = robot if isinstance(robot, Robot) else load_robot(robot)
         key = self.robot.read_key() if key is None else bytes(key)
@@ -164,7 +169,8 @@ class HardwareBackend(Backend):
                 slot, module.member, module.mac, module.metres_per_count
             )
         self._by_slot = {m.slot: m for m in self._members.values()}
-        self.link = p.HostLink(key, self.robot.robot_id, os.urandom(p.NONCE_SIZE))
+        self._nonces = nonces
+        self.link = p.HostLink(key, self.robot.robot_id, nonces(p.NONCE_SIZE))
         self._stop_frame = self.link.stop(p.STOP_OPERATOR)
         self._commands: dict[str, MemberCommand] = {}
         self._sent_at: OrderedDict[int, float] = OrderedDict()
@@ -174,8 +180,8 @@ class HardwareBackend(Backend):
         self.errors = 0
         self.bytes_written = 0
         self.bytes_read = 0
-        self._port = _open_port(port, baudrate)
-        self._port_name = port
+        self._port = _open_port(port, baudrate) if isinstance(port, str) else port
+        self._port_name = port if isinstance(port, str) else type(port).__name__
         self._start = self.clock.now()
         self._deadline = self._start
         self._failsafe_stop = self.link.stop(p.STOP_HOST_FAILSAFE)
@@ -263,7 +269,7 @@ class HardwareBackend(Backend):
         member.welcomes += 1
         member.boot_count = boot_count
         welcome = self.link.welcome(
-            mac, slot, nonce, os.urandom(p.NONCE_SIZE), freshness=(boot_count, seq)
+            mac, slot, nonce, self._nonces(p.NONCE_SIZE), freshness=(boot_count, seq)
         )
         self._radio(mac, welcome)
 
