@@ -166,7 +166,11 @@ STOP_LINK_LOST = 2
 def _pack(fmt, fields):
     """``fields`` packed as ``fmt``; float32 fields through :func:`wire_float`, so a value
     beyond float32's range is an infinity (refused by the receiver), never an exception."""
-    return struct.pack(fmt, *[wire_float(v) if c == "f" else v for c, v in zip(fmt[1:], fields)])
+    values = list(fields)
+    for i in range(len(values)):
+        if fmt[i + 1] == "f":
+            values[i] = wire_float(values[i])
+    return struct.pack(fmt, *values)
 
 
 def _unpack(fmt, body):
