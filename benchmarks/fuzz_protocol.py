@@ -53,7 +53,7 @@ from pathlib import Path
 
 from vtt.backends.bridge import HardwareBackend
 from vtt.backends.robot import Robot, RobotModule
-from vtt.signals import MemberCommand
+from vtt.core.signals import MemberCommand
 from vttfw.master import MasterFirmware
 from vttfw.member import MemberFirmware
 from vttmod import auth

@@ -79,6 +79,15 @@ class ModuleTimeout(BackendError, TimeoutError):
     """A member module did not answer in time."""
 
 
+class UnsupportedSettingError(BackendError, ValueError):
+    """A backend cannot apply a module setting (the message names the field and why)."""
+
+
+class RecordingError(VttError, ValueError):
+    """A tick's values do not match the recorder's declared columns, or a saved
+    recording cannot be read."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 
@@ -115,7 +124,14 @@ def shorten(value: object, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def clip(text: str, limit: int = 120) -> str:
-    """``text`` on one line, cut to ``limit`` characters (for messages quoting other errors)."""
+def clip(text: str, limit: int = 120, tail: int = 0) -> str:
+    """``text`` on one line, cut to ``limit`` characters (for messages quoting other errors).
+
+    ``tail`` characters of the end are kept (cut in the middle): the end of an error
+    message often says what to do.
+    """
     text = " ".join(str(text).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
+    if len(text) <= limit:
+        return text
+    tail = min(tail, limit - 4)
+    return text[: limit - 3 - tail] + "..." + (text[-tail:] if tail else "")

@@ -34,7 +34,7 @@ class Parser(argparse.ArgumentParser):
 
 def error_line(message: str, prog: str = "vtt") -> str:
     """``prog: error: message`` on one line of at most MAX_ERROR_LINE characters."""
-    return clip(f"{prog}: error: {message}", MAX_ERROR_LINE)
+    return clip(f"{prog}: error: {message}", MAX_ERROR_LINE, tail=60)
 
 
 def non_negative_int(text: str) -> int:
