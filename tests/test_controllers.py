@@ -558,3 +558,32 @@ def test_a_finite_reference_with_vectors_of_different_shapes_is_finite_and_a_nan
     assert not Reference({"n3": np.zeros(3)}, {"n3": [1.0, math.nan]}).is_finite()
     assert not Reference({"n3": np.zeros(3)}, lengths={"m03": math.inf}).is_finite()
     assert not Reference({"n3": "here"}).is_finite()
+
+
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_a_reference_naming_an_unknown_member_is_refused_and_the_last_command_held(name):
+    truss = configuration("tetrahedron")
+    P = truss.positions
+    controller = make_controller(name, truss, ControllerConfig(("n3",)))
+    good = controller.step(observe(truss, P), Reference({"n3": P[3]}, {"n3": np.zeros(3)}), 0.02)
+    assert good.valid
+    bad = Reference({"n3": P[3]}, {"n3": np.zeros(3)}, lengths={"m99": 1.0})
+    held = controller.step(observe(truss, P), bad, 0.02)  # raises nothing
+    assert not held.valid and held.members == good.members
+    assert "m99" in held.diagnostics.rejected
+
+
+@pytest.mark.parametrize("length_control", [False, True])
+def test_explicit_reference_lengths_are_clipped_to_the_members_strokes(length_control):
+    truss = configuration("tetrahedron")
+    P = truss.positions
+    controller = PaperController(truss, ControllerConfig(("n3",)))
+    held = next(m for m in truss.member_names if "3" not in m)  # away from n3
+    wanted = {held: 99.0, "m03": -5.0} if length_control else {held: 99.0}
+    reference = Reference({"n3": P[3]}, {}, lengths=wanted, length_control=length_control)
+    command = controller.step(observe(truss, P), reference, 0.02)
+    assert command.valid
+    low, high = truss.length_limits[truss.member_index(held)]
+    assert command.members[held].mode == MODE_LENGTH and command.members[held].length == high
+    if length_control:
+        assert command.members["m03"].length == truss.length_limits[truss.member_index("m03")][0]

@@ -26,7 +26,7 @@ from vtt.core.signals import (
     ModuleSettings,
     Observation,
 )
-from vtt.errors import ControlError, VttError
+from vtt.errors import ControlError, VttError, shorten
 from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
 from vtt.truss.model import Truss
 from vtt.truss.statics import NodeStatics, weight_vector
@@ -213,6 +213,9 @@ class TrussController:
         missing = [n for n in self.config.controlled_nodes if n not in reference.positions]
         if missing:
             return self._hold(f"reference has no position for {missing}")
+        strangers = [n for n in reference.lengths if n not in self.truss.member_names]
+        if strangers:
+            return self._hold(f"reference lengths for unknown members {shorten(strangers)}")
         lengths, forces = measurements
         try:
             pose = self._pose_of(lengths)
@@ -299,9 +302,15 @@ class TrussController:
         assert self._hold_lengths is not None
         commands = {}
         for i, name in self._held_members:
-            target = reference.lengths.get(name, self._hold_lengths[i])
+            target = reference.lengths.get(name)
+            target = self._hold_lengths[i] if target is None else self._in_stroke(i, target)
             commands[name] = MemberCommand.length_mode(target)
         return commands
+
+    def _in_stroke(self, i: int, length: float) -> float:
+        """A reference length of member ``i`` clipped to its stroke [m]."""
+        low, high = self.truss.length_limits[i]
+        return float(min(max(length, low), high))
 
     def _length_command(self, P: np.ndarray, residual: float, reference: Reference) -> Command:
         """Pure length control: every member to the lengths of the reference pose.
@@ -319,7 +328,8 @@ class TrussController:
         lengths = np.clip(lengths, self.truss.length_limits[:, 0], self.truss.length_limits[:, 1])
         lengths = np.where(self._at_nodes, lengths, self._hold_lengths)
         for name, value in reference.lengths.items():
-            lengths[self.truss.member_index(name)] = value
+            i = self.truss.member_index(name)
+            lengths[i] = self._in_stroke(i, value)
         commands = {
             m: MemberCommand.length_mode(v)
             for m, v in zip(self.truss.member_names, lengths.tolist(), strict=True)

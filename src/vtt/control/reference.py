@@ -19,8 +19,9 @@ class Reference:
             what it touches (DESIGN.md), e.g. the grasp squeeze.
         velocities: dP_des/dt per controlled node [m/s], for controllers that
             feed the trajectory's velocity forward (optional).
-        lengths: Length set points [m] of members that are not force-controlled;
-            members left out hold the length they had when the controller started.
+        lengths: Length set points [m] of members that are not force-controlled,
+            clipped to each member's stroke; members left out hold the length they had
+            when the controller started. A name that is no member refuses the reference.
         length_control: True for "pure length control" (moving to a pose): every
             member follows the lengths of the pose ``positions`` describes.
     """
