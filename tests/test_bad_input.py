@@ -269,3 +269,57 @@ def test_fk_refuses_bad_seed_and_perturbation_in_one_line(capsys, argv):
     err = capsys.readouterr().err
     assert exc.value.code == 2 and err.count("\n") == 1 and "Traceback" not in err
     assert "--seed" in err or "--perturb" in err
+
+
+# Results: nothing lost, nothing mixed, arguments checked before the work.
+
+
+@pytest.fixture
+def no_trials(monkeypatch):
+    """Fail the test if any trial runs."""
+    from vtt.experiments import common
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a trial ran before the arguments were checked")
+
+    monkeypatch.setattr(common, "run_trials", refuse)
+
+
+def test_reproduce_refuses_bad_arguments_before_any_trial(capsys, tmp_path, no_trials):
+    for argv in (["--seed", "-1"], ["--jobs", "0"]):
+        with pytest.raises(SystemExit) as exc:
+            main(["reproduce", "--quick", "--out", str(tmp_path / "new"), *argv])
+        err = capsys.readouterr().err
+        assert exc.value.code == 2 and err.count("\n") == 1 and argv[0] in err
+    a_file = write(tmp_path, "taken", "not a directory")
+    err = one_error_line(capsys, "reproduce", "--quick", "--out", str(a_file))
+    assert "is a file" in err
+    earlier = tmp_path / "earlier"
+    (earlier / "runs").mkdir(parents=True)
+    (earlier / "results.json").write_text("{}")
+    err = one_error_line(capsys, "reproduce", "--quick", "--out", str(earlier))
+    assert "holds an earlier run" in err and "--force" in err
+
+
+def test_reproduce_force_replaces_only_the_earlier_runs_files(tmp_path, monkeypatch):
+    from vtt.errors import SimulationError
+    from vtt.experiments import actuator
+    from vtt.experiments.common import reproduce
+
+    def diverge(*args, **kwargs):  # every trial fails at once: a fast run
+        raise SimulationError("diverged")
+
+    monkeypatch.setattr(actuator, "run_bench", diverge)
+    (tmp_path / "runs" / "stale").mkdir(parents=True)
+    (tmp_path / "runs" / "stale" / "old.npz").write_text("old")
+    (tmp_path / "figures").mkdir()
+    (tmp_path / "figures" / "old.png").write_text("old")
+    (tmp_path / "results.json").write_text('{"meta": {}, "trials": []}')
+    (tmp_path / "notes.txt").write_text("mine")
+    reproduce(tmp_path, quick=True, controllers=("paper",), jobs=1,
+              experiments=["spiral_zipper"], force=True)  # fmt: skip
+    assert not (tmp_path / "runs" / "stale").exists()
+    assert not (tmp_path / "figures" / "old.png").exists()
+    assert (tmp_path / "notes.txt").read_text() == "mine"
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert {t["spec"]["experiment"] for t in results["trials"]} == {"spiral_zipper"}

@@ -224,3 +224,70 @@ def test_each_experiment_estimates_the_simulated_time_its_trials_record(quick_ru
         recorded = Recording.load(base / result.recording)["time"][-1]
         estimate = common.expected_seconds(result.spec)
         assert abs(estimate - recorded) <= 0.021, result.spec.name
+
+
+def damaged_copy(quick_run, tmp_path, edit=None):
+    import shutil
+
+    out = tmp_path / "damaged"
+    shutil.copytree(quick_run[0], out)
+    if edit is not None:
+        data = json.loads((out / "results.json").read_text())
+        edit(data)
+        (out / "results.json").write_text(json.dumps(data))
+    return out
+
+
+def report_line(capsys, out):
+    from vtt.cli import main
+
+    code = main(["report", str(out)])
+    err = capsys.readouterr().err
+    assert code == 2 and err.count("\n") == 1 and err.startswith("vtt: error: "), err
+    assert len(err.rstrip("\n")) < 200 and "Traceback" not in err
+    return err
+
+
+def test_report_without_runs_draws_the_tables_and_says_what_is_missing(quick_run, tmp_path, capsys):
+    import shutil
+
+    out = damaged_copy(quick_run, tmp_path)
+    shutil.rmtree(out / "runs")
+    shutil.rmtree(out / "figures")
+    err = report_line(capsys, out)
+    assert "recording(s) missing" in err and "report.md shows the rest" in err
+    text = (out / "report.md").read_text()
+    assert "| < 5 |" in text and "## Problems with the saved results" in text
+
+
+def test_report_of_metrics_that_are_not_numbers_summarises_the_other_experiments(
+    quick_run, tmp_path, capsys
+):
+    def spoil(data):
+        for trial in data["trials"]:
+            if trial["spec"]["experiment"] == "node_force":
+                trial["metrics"] = {k: "n/a" for k in trial["metrics"]}
+
+    out = damaged_copy(quick_run, tmp_path, spoil)
+    err = report_line(capsys, out)
+    assert "'node_force' cannot be summarised" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert "spiral_zipper" in summary and "node_force" not in summary
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (lambda d: d["meta"].update(wall_time="twelve"), "meta 'wall_time' must be int or float"),
+        (lambda d: d["meta"].update(controllers="paper"), "meta 'controllers' must be list"),
+        (lambda d: d.update(trials={"0": {}}), "'trials' must be a list"),
+        (lambda d: d.update(meta=[]), "needs an object with 'meta'"),
+        (lambda d: d["trials"][0].update(wall_time="slow"), "trial 0 cannot be read"),
+        (lambda d: d["trials"][1].pop("spec"), "trial 1 cannot be read"),
+    ],
+)
+def test_report_of_damaged_results_is_one_line_naming_the_field(
+    quick_run, tmp_path, capsys, edit, message
+):
+    out = damaged_copy(quick_run, tmp_path, edit)
+    assert message in report_line(capsys, out)

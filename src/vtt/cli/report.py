@@ -9,7 +9,7 @@ from vtt.cli.common import add_command
 
 
 def cmd_report(args: argparse.Namespace) -> None:
-    from vtt.experiments import report
+    from vtt.experiments.common import report  # not the package attribute: the submodule shadows it
 
     report(args.dir)
     print(f"report: {Path(args.dir) / 'report.md'}")

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, non_negative_int, positive_int
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
@@ -20,6 +20,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         jobs=args.jobs,
         seed=args.seed,
         command=" ".join(["vtt", *sys.argv[1:]]),
+        force=args.force,
         **options,
     )
     print(f"report: {Path(args.out) / 'report.md'}")
@@ -40,5 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME",
         help="controller to compare (repeatable; default paper, decoupled, vtt-plus)",
     )
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPUs)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--force", action="store_true", help="replace an earlier run in --out (its files only)"
+    )

@@ -27,6 +27,7 @@ import importlib
 import json
 import multiprocessing
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -38,7 +39,7 @@ from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
 
-from vtt.errors import VttError
+from vtt.errors import VttError, clip, shorten
 from vtt.files import load_file
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP
@@ -441,17 +442,21 @@ def reproduce(
     seed: int = 0,
     experiments: Sequence[str] | None = None,
     command: str | None = None,
+    force: bool = False,
 ) -> dict[str, Any]:
     """Run the paper's experiments in the digital twin and write the results and the report.
 
     Args:
-        out_dir: Output directory (created).
+        out_dir: Output directory (created). One that holds an earlier run is refused
+            (results of two runs must not mix) unless ``force``, which first removes
+            that run's files (:data:`RUN_ENTRIES`) and nothing else.
         quick: A reduced set, one trial each.
         controllers: Controllers to compare (each experiment uses those that apply).
         jobs: Worker processes (default: the number of CPUs).
         seed: Base seed; the same seed gives the same numbers.
         experiments: A subset of the registered experiments (default: every one present).
         command: The command line to quote in the report.
+        force: Replace an earlier run in ``out_dir``.
 
     Returns:
         The summary (what ``summary.json`` holds).
@@ -460,6 +465,8 @@ def reproduce(
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
     if jobs < 1:
         raise ExperimentError(f"jobs must be >= 1, got {jobs}")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ExperimentError(f"seed must be an integer >= 0, got {shorten(seed)}")
     from vtt.control.registry import CONTROLLERS
 
     controllers = tuple(controllers)
@@ -480,6 +487,7 @@ def reproduce(
     for name in missing:
         print(f"note: skipping experiment '{name}': {missing[name]}", file=sys.stderr)
 
+    _clear_out_dir(out_dir, force)  # before any trial: nothing runs to be thrown away
     specs: list[TrialSpec] = []
     for name in names:
         for spec in experiment_module(name).trials(quick, controllers):
@@ -514,6 +522,31 @@ def reproduce(
     return report(out_dir)
 
 
+#: What a run writes into its output directory (``--force`` removes these, nothing else).
+RUN_ENTRIES = ("results.json", "summary.json", "report.md", "runs", "figures")
+
+
+def _clear_out_dir(out_dir: Path, force: bool) -> None:
+    """Refuse an output directory that is a file, or holds an earlier run unless
+    ``force``; with ``force``, remove that run's entries."""
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ExperimentError(f"--out {out_dir} is a file; give a directory")
+    earlier = [name for name in RUN_ENTRIES if (out_dir / name).exists()]
+    if not earlier:
+        return
+    if not force:
+        raise ExperimentError(
+            f"{out_dir} holds an earlier run ({', '.join(earlier)}); give another --out, "
+            "or --force to replace it"
+        )
+    for name in earlier:
+        entry = out_dir / name
+        if entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+        else:
+            entry.unlink()
+
+
 def _calibration_brief() -> dict[str, Any] | None:
     """The calibration record without its per-point search log (for the report)."""
     record = load_calibration()
@@ -540,36 +573,110 @@ def _json_default(value: Any) -> Any:
     raise TypeError(f"not JSON-able: {value!r}")
 
 
+#: Types of the metadata fields a report reads (another type: the results are damaged).
+META_TYPES: dict[str, tuple[type, ...]] = {
+    "format": (str,),
+    "command": (str,),
+    "seed": (int,),
+    "quick": (bool,),
+    "controllers": (list,),
+    "jobs": (int,),
+    "experiments": (list,),
+    "skipped": (dict,),
+    "date": (str,),
+    "git_revision": (str, type(None)),
+    "wall_time": (int, float),
+    "sim": (dict,),
+    "fitted": (list,),
+    "calibration": (dict, type(None)),
+}
+
+
 def load_results(out_dir: str | Path) -> tuple[dict[str, Any], list[TrialResult]]:
     """``results.json`` of ``out_dir``: the run's metadata and every TrialResult."""
+    meta, results, problems = _read_results(out_dir)
+    if problems:
+        raise ExperimentError(problems[0])
+    return meta, results
+
+
+def _read_results(out_dir: str | Path) -> tuple[dict[str, Any], list[TrialResult], list[str]]:
+    """The metadata, the trials that can be read and what is wrong with the others.
+
+    ExperimentError, naming the field, for a file that cannot be used at all.
+    """
     path = Path(out_dir) / "results.json"
     if not path.exists():
         raise ExperimentError(f"no results in {out_dir}: {path} is missing; run vtt reproduce")
     data = load_file(path, ExperimentError, "results", fmt="json")
-    try:
-        return data["meta"], [TrialResult.from_json(r) for r in data["trials"]]
-    except (OSError, json.JSONDecodeError, KeyError, TypeError) as exc:
-        raise ExperimentError(f"cannot read {path}: {exc}") from exc
+    if not isinstance(data, dict) or not isinstance(data.get("meta"), dict):
+        raise ExperimentError(f"{path}: needs an object with 'meta' (an object) and 'trials'")
+    meta = data["meta"]
+    for key, types in META_TYPES.items():
+        value = meta.get(key)
+        bad_bool = isinstance(value, bool) and bool not in types
+        if key in meta and (bad_bool or not isinstance(value, types)):
+            kinds = " or ".join("null" if t is type(None) else t.__name__ for t in types)
+            raise ExperimentError(f"{path}: meta '{key}' must be {kinds}, got {shorten(value)}")
+    trials = data.get("trials")
+    if not isinstance(trials, list):
+        raise ExperimentError(f"{path}: 'trials' must be a list, got {shorten(trials)}")
+    results, problems = [], []
+    for i, item in enumerate(trials):
+        try:
+            results.append(TrialResult.from_json(item))
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            problems.append(f"trial {i} cannot be read ({clip(repr(exc), 60)})")
+    return meta, results, problems
 
 
-def summarize(results: Sequence[TrialResult]) -> dict[str, Any]:
-    """Every experiment's ``summarize`` over its own results, keyed by experiment."""
+def summarize(results: Sequence[TrialResult], problems: list[str] | None = None) -> dict[str, Any]:
+    """Every experiment's ``summarize`` over its own results, keyed by experiment.
+
+    With ``problems``, an experiment whose saved metrics cannot be summarised is left
+    out and said there, and the others are summarised (a damaged results file)."""
     by_experiment: dict[str, list[TrialResult]] = {}
     for r in results:
         by_experiment.setdefault(r.spec.experiment, []).append(r)
-    return {name: experiment_module(name).summarize(rs) for name, rs in by_experiment.items()}
+    summary = {}
+    for name, rs in by_experiment.items():
+        try:
+            summary[name] = experiment_module(name).summarize(rs)
+        except (VttError, KeyError, TypeError, ValueError, AttributeError) as exc:
+            if problems is None:
+                raise
+            problems.append(f"'{clip(name, 40)}' cannot be summarised from its metrics "
+                            f"({clip(repr(exc), 50)})")  # fmt: skip
+    return summary
 
 
 def report(out_dir: str | Path) -> dict[str, Any]:
     """Rebuild ``summary.json`` and the report of ``out_dir`` from its saved results
-    (``results.json`` and ``runs/``), without simulating. Returns the summary."""
+    (``results.json`` and ``runs/``), without simulating. Returns the summary.
+
+    Damaged results (trials that cannot be read, metrics that cannot be summarised,
+    recordings missing from ``runs/``) still give the report of what can be drawn; it
+    lists the problems, and then ExperimentError says what is missing."""
     from vtt.experiments.report import write_report
 
     out_dir = Path(out_dir)
-    meta, results = load_results(out_dir)
-    summary = summarize(results)
+    meta, results, problems = _read_results(out_dir)
+    missing = [
+        r for r in results if r.recording is not None and not (out_dir / r.recording).is_file()
+    ]
+    if missing:
+        problems.append(f"{len(missing)} recording(s) missing (first: {missing[0].recording}): "
+                        "their figures are left out")  # fmt: skip
+    summary = summarize(results, problems)
     (out_dir / "summary.json").write_text(
         json.dumps(summary, indent=1, sort_keys=False, default=_json_default)
     )
-    write_report(out_dir, meta, results, summary)
+    path = write_report(out_dir, meta, results, summary)
+    if problems:
+        lines = ["", "## Problems with the saved results", ""] + [f"- {p}" for p in problems]
+        path.write_text(path.read_text() + "\n".join(lines) + "\n")
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise ExperimentError(
+            f"damaged results in {out_dir}: {problems[0]}{more}; report.md shows the rest"
+        )
     return summary
