@@ -323,3 +323,16 @@ def test_reproduce_force_replaces_only_the_earlier_runs_files(tmp_path, monkeypa
     assert (tmp_path / "notes.txt").read_text() == "mine"
     results = json.loads((tmp_path / "results.json").read_text())
     assert {t["spec"]["experiment"] for t in results["trials"]} == {"spiral_zipper"}
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [["--settle", "inf"], ["--settle", "-1"], ["--settle", "1e9"], ["--width", "0"],
+     ["--height", "100000"], ["--width", "12.5"]],
+)  # fmt: skip
+def test_sim_snapshot_refuses_unbounded_or_nonsense_sizes_and_times(capsys, tmp_path, argv):
+    with pytest.raises(SystemExit) as exc:
+        main(["sim", "snapshot", "tetrahedron", "-o", str(tmp_path / "x.png"), *argv])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.count("\n") == 1 and argv[0] in err
+    assert not (tmp_path / "x.png").exists()

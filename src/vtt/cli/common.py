@@ -37,34 +37,42 @@ def error_line(message: str, prog: str = "vtt") -> str:
     return clip(f"{prog}: error: {message}", MAX_ERROR_LINE, tail=60)
 
 
-def non_negative_int(text: str) -> int:
-    """argparse type: an integer >= 0 (seeds: numpy refuses negative ones)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{clip(text, 40)!r} is not an integer") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{value} is negative; give an integer >= 0")
-    return value
+def int_in(low: int, high: int | None = None) -> Callable[[str], int]:
+    """argparse type: an integer in [low, high] (no upper bound if ``high`` is None)."""
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{clip(text, 40)!r} is not an integer") from None
+        if value < low or (high is not None and value > high):
+            span = f"an integer >= {low}" if high is None else f"an integer in {low}..{high}"
+            raise argparse.ArgumentTypeError(f"{clip(text, 40)} is out of range; give {span}")
+        return value
+
+    return parse
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    value = non_negative_int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{value} is not >= 1")
-    return value
+def float_in(low: float, high: float | None = None) -> Callable[[str], float]:
+    """argparse type: a finite number in [low, high] (no upper bound if ``high`` is None)."""
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{clip(text, 40)!r} is not a number") from None
+        if not math.isfinite(value) or value < low or (high is not None and value > high):
+            span = f">= {low:g}" if high is None else f"in [{low:g}, {high:g}]"
+            raise argparse.ArgumentTypeError(f"{clip(text, 40)} must be a finite number {span}")
+        return value
+
+    return parse
 
 
-def finite_non_negative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{clip(text, 40)!r} is not a number") from None
-    if not math.isfinite(value) or value < 0:
-        raise argparse.ArgumentTypeError(f"{clip(text, 40)} must be a finite number >= 0")
-    return value
+#: Seeds (numpy refuses negative ones), process counts, standard deviations.
+non_negative_int = int_in(0)
+positive_int = int_in(1)
+finite_non_negative_float = float_in(0.0)
 
 
 def json_text(data: Any) -> str:

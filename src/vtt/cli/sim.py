@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vtt.cli.common import Parser, load_config_or_file
+from vtt.cli.common import Parser, float_in, int_in, load_config_or_file
 
 
 def cmd_sim_export(args: argparse.Namespace) -> None:
@@ -47,6 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=cmd_sim_snapshot)
     p.add_argument("truss", help="configuration name or truss file")
     p.add_argument("-o", "--output", required=True, help="PNG file to write")
-    p.add_argument("--settle", type=float, default=1.0, help="simulated seconds first [s]")
-    p.add_argument("--width", type=int, default=640, help="image width [px]")
-    p.add_argument("--height", type=int, default=480, help="image height [px]")
+    p.add_argument(
+        "--settle", type=float_in(0.0, 600.0), default=1.0, help="simulated seconds first [s]"
+    )
+    p.add_argument("--width", type=int_in(16, 8192), default=640, help="image width [px]")
+    p.add_argument("--height", type=int_in(16, 8192), default=480, help="image height [px]")
