@@ -441,6 +441,18 @@ def decode_welcome(body):
     )
 
 
+def unwrap(previous, raw, modulus=1 << 32):
+    """The value congruent to ``raw`` modulo ``modulus`` nearest to ``previous``.
+
+    Unwraps a counter that travels modulo 2**32 (a module's clock in ms wraps
+    after 49.7 days), given its last unwrapped value (None: ``raw`` itself).
+    """
+    if previous is None:
+        return raw
+    half = modulus // 2
+    return previous + (raw - previous + half) % modulus - half
+
+
 # Bodies, module -> host.
 
 
@@ -451,7 +463,7 @@ def encode_state(length_counts, force, pwm, mode, status, command_seq, time_ms):
     fraction in [-1, 1] (sent as int16, clamped), ``mode`` MODE_*, ``status``
     OR of STATUS_*, ``command_seq`` sequence number of the last host frame the
     module accepted (for latency), ``time_ms`` module clock [ms] mod 2**32 (the
-    host unwraps it; MicroPython's ticks_ms may wrap earlier, at its own period).
+    host unwraps it, :func:`unwrap`; the firmware's clock itself never wraps).
     """
     pwm = 0.0 if pwm != pwm else max(-1.0, min(1.0, pwm))  # NaN must not read as full power
     pwm_int = int(round(pwm * PWM_SCALE))

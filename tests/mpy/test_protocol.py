@@ -447,3 +447,15 @@ def test_set_points_beyond_float32_travel_as_infinities_and_bad_rates_as_nan():
 
 def test_nan_pwm_is_reported_as_zero():
     assert p.decode_state(p.encode_state(0, 0.0, float("nan"), 0, 0, 0, 0))[2] == 0.0
+
+
+def test_the_module_clock_is_unwrapped_across_its_32_bit_wrap():
+    wrap = 1 << 32
+    assert p.unwrap(None, 5) == 5
+    assert p.unwrap(wrap - 10, 3) == wrap + 3  # forward across the wrap
+    assert p.unwrap(wrap + 3, wrap - 10) == wrap - 10  # a late frame from before it
+    assert p.unwrap(5 * wrap + 100, 90) == 5 * wrap + 90  # backwards a little
+    t = None
+    for raw in [0, 2**31 - 1, wrap - 2, 5, 2**31, wrap - 1, 7]:  # steps under half the range
+        t = p.unwrap(t, raw)
+    assert t == 2 * wrap + 7

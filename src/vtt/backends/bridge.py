@@ -114,6 +114,7 @@ class _Member:
     lost: int = 0  # gaps in the module's sequence numbers
     last_seq: int | None = None
     last_command_seq: int = -1
+    time_ms: int | None = None  # the module's clock, unwrapped [ms]
     round_trips: list[float] = field(default_factory=list)
     welcomes: int = 0
     boot_count: int | None = None
@@ -276,16 +277,19 @@ class HardwareBackend(Backend):
         counts, force, pwm, mode, status, command_seq, time_ms = body
         if member.last_seq is not None and seq > member.last_seq + 1:
             member.lost += seq - member.last_seq - 1
+        if member.last_seq is not None and seq < member.last_seq:
+            member.time_ms = None  # a new session (reboot, exhaustion): a new clock
         member.last_seq = seq
         member.states += 1
-        if command_seq > member.last_command_seq:
+        member.time_ms = p.unwrap(member.time_ms, time_ms)
+        if command_seq != member.last_command_seq:  # not "greater": a new host epoch restarts
             member.last_command_seq = command_seq
             sent = self._sent_at.get(command_seq)
             if sent is not None:
                 member.round_trips.append(now - sent)
                 del member.round_trips[:-1000]
         length = counts * member.metres_per_count if counts != -(1 << 31) else math.nan
-        member.state = ModuleState(length, force, pwm, mode, status, time_ms / 1000.0)
+        member.state = ModuleState(length, force, pwm, mode, status, member.time_ms / 1000.0)
         member.received_at = now
 
     def _discover(self, timeout: float) -> None:
@@ -349,6 +353,7 @@ class HardwareBackend(Backend):
         entries = [(self._members[name].slot,) + command.wire() for name, command in merged.items()]
         frame = self.link.command(entries)
         self._commands = merged  # only once the frame is built: a refused write changes nothing
+        self._sent_at.pop(self.link.seq, None)  # a new epoch reuses numbers: newest last
         self._sent_at[self.link.seq] = self.clock.now()
         while len(self._sent_at) > COMMAND_HISTORY:
             self._sent_at.popitem(last=False)
