@@ -677,6 +677,6 @@ def report(out_dir: str | Path) -> dict[str, Any]:
         path.write_text(path.read_text() + "\n".join(lines) + "\n")
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise ExperimentError(
-            f"damaged results in {out_dir}: {problems[0]}{more}; report.md shows the rest"
+            f"{problems[0]}{more}: damaged results in {out_dir}; report.md shows the rest"
         )
     return summary
