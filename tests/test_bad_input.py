@@ -336,3 +336,16 @@ def test_sim_snapshot_refuses_unbounded_or_nonsense_sizes_and_times(capsys, tmp_
     err = capsys.readouterr().err
     assert exc.value.code == 2 and err.count("\n") == 1 and argv[0] in err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_files_describing_far_too_many_nodes_or_modules_are_refused_at_once(capsys, tmp_path):
+    from vtt.truss.io import MAX_NODES
+
+    nodes = {f"n{i}": {"position": [float(i), 0.0, 0.0]} for i in range(MAX_NODES + 1)}
+    text = json.dumps({"format": "vtt-truss/1", "nodes": nodes, "members": {}})
+    err = one_error_line(capsys, "info", str(write(tmp_path, "huge.json", text)))
+    assert f"{MAX_NODES + 1} nodes; a truss file has at most {MAX_NODES}" in err
+    macs = {f"24:0a:c4:00:{i >> 8:02x}:{i & 255:02x}": {"member": f"m{i}"} for i in range(5000)}
+    robot = write(tmp_path, "robot.yaml", yaml.safe_dump(dict(ROBOT, modules=macs)))
+    with pytest.raises(RobotFileError, match="5000 modules; a master serves 1..20"):
+        load_robot(robot)

@@ -144,6 +144,10 @@ def robot_from_dict(data: Any, base: Path | None = None) -> Robot:
     modules_data = data.get("modules")
     if not isinstance(modules_data, Mapping):
         raise RobotFileError("the robot file needs `modules:`, a mapping of MAC -> {member: ...}")
+    if not 0 < len(modules_data) <= MAX_SLOTS:  # before checking each: a huge file is quick
+        raise RobotFileError(
+            f"{len(modules_data)} modules; a master serves 1..{MAX_SLOTS} (ESP-NOW peers)"
+        )
     modules = []
     for mac_text, entry in modules_data.items():
         where = f"module {shorten(mac_text)}"

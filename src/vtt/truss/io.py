@@ -23,6 +23,10 @@ FORMAT = "vtt-truss/1"
 TOP_KEYS = ("format", "name", "nodes", "members", "loads")
 NODE_KEYS = ("position", "mass", "support")
 MEMBER_KEYS = ("nodes", "mass", "length", "force", "stiffness")
+# Largest truss a file may describe: the analyses are dense (the rigidity matrix's SVD is
+# M x 3N), which at 1000 nodes is a second, and at a million would never end.
+MAX_NODES = 1000
+MAX_MEMBERS = 5000
 
 
 def _check_keys(entry: Mapping[str, Any], valid: tuple[str, ...], where: str) -> None:
@@ -49,6 +53,10 @@ def truss_from_dict(data: Any) -> Truss:
     for key in ("nodes", "members"):
         if key not in data:
             raise TrussFileError(f"the truss file has no '{key}' section")
+    for key, limit in (("nodes", MAX_NODES), ("members", MAX_MEMBERS)):
+        count = len(data[key]) if isinstance(data[key], Mapping) else 0
+        if count > limit:
+            raise TrussFileError(f"{count} {key}; a truss file has at most {limit}")
     nodes = []
     for name, entry in _mapping(data["nodes"], "'nodes'").items():
         entry = _mapping(entry, f"node {shorten(str(name))}")
