@@ -59,7 +59,7 @@ from vttfw.member import MemberFirmware
 from vttmod import auth
 from vttmod import protocol as p
 from vttmod import serial_link as s
-from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH, MODE_PWM  # noqa: F401
+from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH, MODE_PWM
 
 KEY = hashlib.sha256(b"vtt fuzz key").digest()
 ROBOT_ID = 7
@@ -129,7 +129,7 @@ class Clock:
 
     def __init__(self) -> None:
         self.ms = 0
-        self.robot: Robot_ | None = None
+        self.robot: Chain | None = None
 
     def now(self) -> float:
         return self.ms / 1000.0
@@ -212,7 +212,7 @@ class MasterBoard:
         return False
 
 
-class Robot_:
+class Chain:
     """The bridge, the master and one member module, joined."""
 
     def __init__(self) -> None:
@@ -317,7 +317,7 @@ def uninstrument(saved: list) -> None:
 
 
 class Generator:
-    def __init__(self, robot: Robot_, rng: random.Random) -> None:
+    def __init__(self, robot: Chain, rng: random.Random) -> None:
         self.robot, self.rng = robot, rng
         self.stranger = p.HostLink(b"not the robot's key", ROBOT_ID, b"strange!")
         self.recorded: dict[str, list[bytes]] = {"down": [], "up": []}  # for replays
@@ -459,7 +459,7 @@ class Fuzzer:
     def __init__(self, seed: int, save: bool = True) -> None:
         self.stages = Stages()
         self._saved = instrument(self.stages)
-        self.robot = Robot_()
+        self.robot = Chain()
         self.seed, self.save = seed, save
         self.window: list[dict] = []
         self.rng = random.Random(seed)
