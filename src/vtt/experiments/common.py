@@ -24,7 +24,6 @@ and are the same for every experiment: no per-experiment tuning.
 from __future__ import annotations
 
 import importlib
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass, replace
@@ -36,6 +35,7 @@ from vtt.core.backend import Backend
 from vtt.core.recorder import Recording
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
+from vtt.files import load_file
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP, Scene
 from vtt.truss.model import Truss
@@ -347,10 +347,7 @@ def load_calibration(path: Path = CALIBRATION_FILE) -> dict[str, Any] | None:
     """The calibration record (``vtt calibrate``'s output), or None if there is none."""
     if not path.exists():
         return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ExperimentError(f"cannot read the calibration {path}: {exc}") from exc
+    return load_file(path, ExperimentError, "calibration", fmt="json")
 
 
 def calibrated_params(path: Path = CALIBRATION_FILE) -> TwinParams:
