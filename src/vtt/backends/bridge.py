@@ -11,9 +11,15 @@ the robot as in the simulator.
   welcome (slot = its index in the robot file) until every module has
   answered with a state. Hellos later on (a module rebooted, or lost the host)
   are answered the same way at any time.
+- Master setup: whenever the master's link statistics (sent at its boot and
+  every second) say it lacks the peer table or the armed stop (it reset), the
+  bridge sends both again: within a round trip of a master's reboot.
 - ``write``: one batched command frame for every member per call (members
   left out keep their last command: the modules' watchdogs need a command
-  every period).
+  every period). Set points the modules refuse (not finite, out of range,
+  beyond float32) are sent and refused by the module (``STATUS_REJECTED``, the
+  last valid command kept), as in the simulator; a write that raises changes
+  no member's remembered command.
 - ``read``: the latest state per member; lengths from the module's length
   counts with its ``metres_per_count``. A member whose latest state is older
   than ``state_timeout`` raises :class:`vtt.errors.ModuleTimeout` saying
@@ -35,7 +41,7 @@ import math
 import os
 import time
 from collections import OrderedDict
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol
@@ -55,6 +61,7 @@ STATE_TIMEOUT = 0.2  # [s] 10 reports at 50 Hz: a few lost frames are not a dead
 DISCOVERY_TIMEOUT = 5.0  # [s] boot + hellos every 200 ms + radio retries
 POLL_STEP = 0.01  # [s] granularity of waiting for discovery
 COMMAND_HISTORY = 256  # command send times kept for round-trip measurement
+UNKNOWN_HELLOS_KEPT = 20  # strangers' MACs counted (a flood of spoofed MACs is not kept)
 
 
 class Clock(Protocol):
@@ -108,10 +115,10 @@ class _Member:
     lost: int = 0  # gaps in the module's sequence numbers
     last_seq: int | None = None
     last_command_seq: int = -1
+    time_ms: int | None = None  # the module's clock, unwrapped [ms]
     round_trips: list[float] = field(default_factory=list)
     welcomes: int = 0
     boot_count: int | None = None
-    hello_nonce: bytes = b""  # of the hello answered last
 
 
 class HardwareBackend(Backend):
@@ -119,7 +126,9 @@ class HardwareBackend(Backend):
 
     Args:
         robot: A :class:`~vtt.backends.robot.Robot` or the path of a robot file.
-        port: Serial port of the master (``/dev/ttyUSB0``, ``COM3``, a pty path).
+        port: Serial port of the master (``/dev/ttyUSB0``, ``COM3``, a pty path), or an
+            open port object (``in_waiting``, ``read``, ``write``, ``flush``, ``close``,
+            as pyserial's), e.g. an in-process loopback.
         key: The robot key; read from the robot file's ``key_file`` if None.
         members: Member names in truss order (default: the robot file's order);
             each must have a module in the robot file.
@@ -128,12 +137,14 @@ class HardwareBackend(Backend):
         timestep: The smallest control step [s] (the modules' loop period).
         clock: A :class:`Clock`; real time by default.
         baudrate: Of the serial port.
+        nonces: ``nonces(n)`` gives ``n`` fresh random bytes (``os.urandom``; a seeded
+            source makes a simulated run repeatable).
     """
 
     def __init__(
         self,
         robot: Robot | str | Path,
-        port: str,
+        port: str | Any,
         key: bytes | None = None,
         *,
         members: tuple[str, ...] | None = None,
@@ -142,6 +153,7 @@ class HardwareBackend(Backend):
         timestep: float = LOOP_PERIOD_S,
         clock: Clock | None = None,
         baudrate: int = BAUDRATE,
+        nonces: Callable[[int], bytes] = os.urandom,
     ) -> None:
         self.robot = robot if isinstance(robot, Robot) else load_robot(robot)
         key = self.robot.read_key() if key is None else bytes(key)
@@ -158,7 +170,8 @@ class HardwareBackend(Backend):
                 slot, module.member, module.mac, module.metres_per_count
             )
         self._by_slot = {m.slot: m for m in self._members.values()}
-        self.link = p.HostLink(key, self.robot.robot_id, os.urandom(p.NONCE_SIZE))
+        self._nonces = nonces
+        self.link = p.HostLink(key, self.robot.robot_id, nonces(p.NONCE_SIZE))
         self._stop_frame = self.link.stop(p.STOP_OPERATOR)
         self._commands: dict[str, MemberCommand] = {}
         self._sent_at: OrderedDict[int, float] = OrderedDict()
@@ -168,13 +181,20 @@ class HardwareBackend(Backend):
         self.errors = 0
         self.bytes_written = 0
         self.bytes_read = 0
-        self._port = _open_port(port, baudrate)
-        self._port_name = port
+        self._port = _open_port(port, baudrate) if isinstance(port, str) else port
+        self._port_name = port if isinstance(port, str) else type(port).__name__
         self._start = self.clock.now()
         self._deadline = self._start
-        self._send(s.encode_peers([m.mac for m in self.robot.modules]))
-        self._send(s.encode_arm_stop(self.link.stop(p.STOP_HOST_FAILSAFE)))
+        self._failsafe_stop = self.link.stop(p.STOP_HOST_FAILSAFE)
+        self.master_setups = 0  # times the peer table and the armed stop were sent
+        self._set_up_master()
         self._discover(discovery_timeout)
+
+    def _set_up_master(self) -> None:
+        """Give the master its peer table and its armed failsafe stop (module docstring)."""
+        self.master_setups += 1
+        self._send(s.encode_peers([m.mac for m in self.robot.modules]))
+        self._send(s.encode_arm_stop(self._failsafe_stop))
 
     # --- serial -----------------------------------------------------------------------
     def _send(self, payload: bytes) -> bool:
@@ -220,6 +240,10 @@ class HardwareBackend(Backend):
         kind, fields = message
         if kind == s.SER_LINK_STATS:
             self.master_stats = dict(zip(s.LINK_STATS_FIELDS, fields, strict=True))
+            if not self.master_stats["stop_armed"] or self.master_stats["peers"] != len(
+                self.robot.modules
+            ):
+                self._set_up_master()
             return
         if kind != s.SER_RADIO_RX:
             return
@@ -229,40 +253,44 @@ class HardwareBackend(Backend):
             return
         msg_type, slot, seq, body = opened
         if msg_type == p.MSG_HELLO:
-            self._welcome(mac, body)
+            self._welcome(mac, seq, body)
         elif msg_type == p.MSG_STATE and slot in self._by_slot:
             self._state(self._by_slot[slot], seq, body, now)
 
-    def _welcome(self, radio_mac: bytes, hello: tuple) -> None:
+    def _welcome(self, radio_mac: bytes, seq: int, hello: tuple) -> None:
+        """Answer a hello; a replayed one only adds an offer (see ``HostLink.welcome``)."""
         mac, _firmware, boot_count, nonce = hello
         slot = self.robot.slot_of_mac(mac)
         if slot is None or bytes(radio_mac) != bytes(mac):
             key = format_mac(mac)
-            self.unknown_hellos[key] = self.unknown_hellos.get(key, 0) + 1
+            if key in self.unknown_hellos or len(self.unknown_hellos) < UNKNOWN_HELLOS_KEPT:
+                self.unknown_hellos[key] = self.unknown_hellos.get(key, 0) + 1
             return
         member = self._by_slot[slot]
-        if nonce == member.hello_nonce:
-            return  # a duplicate: a second welcome would replace the session offered
-        member.hello_nonce = bytes(nonce)
         member.welcomes += 1
         member.boot_count = boot_count
-        member.last_seq = None  # the module's sequence numbers restart with a hello
-        self._radio(mac, self.link.welcome(mac, slot, nonce, os.urandom(p.NONCE_SIZE)))
+        welcome = self.link.welcome(
+            mac, slot, nonce, self._nonces(p.NONCE_SIZE), freshness=(boot_count, seq)
+        )
+        self._radio(mac, welcome)
 
     def _state(self, member: _Member, seq: int, body: tuple, now: float) -> None:
         counts, force, pwm, mode, status, command_seq, time_ms = body
         if member.last_seq is not None and seq > member.last_seq + 1:
             member.lost += seq - member.last_seq - 1
+        if member.last_seq is not None and seq < member.last_seq:
+            member.time_ms = None  # a new session (reboot, exhaustion): a new clock
         member.last_seq = seq
         member.states += 1
-        if command_seq > member.last_command_seq:
+        member.time_ms = p.unwrap(member.time_ms, time_ms)
+        if command_seq != member.last_command_seq:  # not "greater": a new host epoch restarts
             member.last_command_seq = command_seq
             sent = self._sent_at.get(command_seq)
             if sent is not None:
                 member.round_trips.append(now - sent)
                 del member.round_trips[:-1000]
         length = counts * member.metres_per_count if counts != -(1 << 31) else math.nan
-        member.state = ModuleState(length, force, pwm, mode, status, time_ms / 1000.0)
+        member.state = ModuleState(length, force, pwm, mode, status, member.time_ms / 1000.0)
         member.received_at = now
 
     def _discover(self, timeout: float) -> None:
@@ -322,11 +350,11 @@ class HardwareBackend(Backend):
             raise BackendError(
                 f"commands for unknown members {sorted(unknown)}; members: {list(self._names)}"
             )
-        self._commands.update(commands)
-        entries = [
-            (self._members[name].slot,) + command.wire() for name, command in self._commands.items()
-        ]
+        merged = {**self._commands, **commands}
+        entries = [(self._members[name].slot,) + command.wire() for name, command in merged.items()]
         frame = self.link.command(entries)
+        self._commands = merged  # only once the frame is built: a refused write changes nothing
+        self._sent_at.pop(self.link.seq, None)  # a new epoch reuses numbers: newest last
         self._sent_at[self.link.seq] = self.clock.now()
         while len(self._sent_at) > COMMAND_HISTORY:
             self._sent_at.popitem(last=False)
