@@ -16,7 +16,8 @@ from vtt.backends.robot import RobotFileError, load_robot
 from vtt.cli import info as info_command
 from vtt.cli import main
 from vtt.errors import VttError, shorten
-from vtt.experiments.common import load_calibration, load_results
+from vtt.experiments.common import load_calibration
+from vtt.experiments.running import load_results
 from vtt.files import MAX_DEPTH, MAX_INTEGER_DIGITS, load_file
 from vtt.truss.io import truss_to_dict
 from vtt.truss.library import configuration
@@ -277,12 +278,12 @@ def test_fk_refuses_bad_seed_and_perturbation_in_one_line(capsys, argv):
 @pytest.fixture
 def no_trials(monkeypatch):
     """Fail the test if any trial runs."""
-    from vtt.experiments import common
+    from vtt.experiments import running
 
     def refuse(*args, **kwargs):
         raise AssertionError("a trial ran before the arguments were checked")
 
-    monkeypatch.setattr(common, "run_trials", refuse)
+    monkeypatch.setattr(running, "run_trials", refuse)
 
 
 def test_reproduce_refuses_bad_arguments_before_any_trial(capsys, tmp_path, no_trials):
@@ -304,7 +305,7 @@ def test_reproduce_refuses_bad_arguments_before_any_trial(capsys, tmp_path, no_t
 def test_reproduce_force_replaces_only_the_earlier_runs_files(tmp_path, monkeypatch):
     from vtt.errors import SimulationError
     from vtt.experiments import actuator
-    from vtt.experiments.common import reproduce
+    from vtt.experiments.running import reproduce
 
     def diverge(*args, **kwargs):  # every trial fails at once: a fast run
         raise SimulationError("diverged")

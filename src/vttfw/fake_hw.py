@@ -187,6 +187,11 @@ class FakeRadio:
             def deliver(self, mac, msg):
                 radio.deliver(mac, msg)
 
+            @property
+            def inbox(self):
+                """The frames waiting to be read (the radio's queue)."""
+                return radio.inbox
+
         class WLAN:
             def __init__(self, interface):
                 self.interface = interface

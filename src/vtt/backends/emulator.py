@@ -184,7 +184,7 @@ class _Module:
         self.index = index
         self.mac = module_mac(index)
         self.electronics = _Electronics(emulator, index)
-        self.air = FakeRadio(self.mac, emulator._radio_send)
+        self.air = FakeRadio(self.mac, lambda *sent: emulator._radio_send(*sent))
         self.flash = _Flash(settings)
         self.emulator = emulator
         self.powered = True
@@ -257,7 +257,7 @@ class Emulator:
             }
             self.modules.append(_Module(self, i, settings))
         self._by_mac = {m.mac: m for m in self.modules}
-        self.master_air = FakeRadio(MASTER_MAC, self._radio_send)
+        self.master_air = FakeRadio(MASTER_MAC, lambda *sent: self._radio_send(*sent))
         self._pty_master, self._pty_slave = os.openpty()
         tty.setraw(self._pty_slave)
         os.set_blocking(self._pty_master, False)
