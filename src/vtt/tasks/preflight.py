@@ -207,16 +207,12 @@ def _check_mechanism(task: Task, truss: Truss, forced: tuple[str, ...]) -> tuple
     held = held_structure(truss, forced, fixed)
     if held.is_rigid:
         return held.held_members
-    what = f"the members {list(forced)} under force control" if forced else "its members"
-    holders = f"the controlled nodes {list(task.controlled_nodes)}" if task.controlled_nodes else ""
+    flexes = f"{held.mechanisms} flex{'es' if held.mechanisms > 1 else ''}"
     raise _fail(
         task,
-        f"with {what}, the members that hold their length leave a mechanism: "
-        f"nodes {list(held.moving_nodes)} can move ({held.mechanisms} "
-        f"flex{'es' if held.mechanisms > 1 else ''}) with nothing to hold them"
-        + (f" ({holders} are held by the controller)" if holders else "")
-        + "; control those nodes too, add members that brace them, or choose other "
-        "controlled nodes",
+        f"mechanism: nodes {list(held.moving_nodes)} can move ({flexes}) once the "
+        f"{len(forced)} members at {list(task.controlled_nodes)} are force controlled; "
+        "control them too or brace them",
     )
 
 
