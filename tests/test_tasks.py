@@ -248,3 +248,30 @@ def test_a_robot_whose_lengths_were_never_zeroed_is_refused_before_it_starts():
     del states["m01"]
     with pytest.raises(PreflightError, match="module m01 sends no state"):
         check_start(task, truss, Observation(0.0, states))
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"format: vtt-task/2\nname: a\nname: b\n", "duplicate key 'name'"),
+        (b"\xff\xfeformat", "is not UTF-8 text"),
+        (
+            b"a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
+            + b"".join(
+                b"%c: &%c [*%c, *%c, *%c, *%c, *%c, *%c, *%c, *%c, *%c, *%c]\n"
+                % ((98 + i, 98 + i) + (97 + i,) * 10)
+                for i in range(8)
+            ),
+            "values",
+        ),  # fmt: skip
+        (b"format: vtt-task/2\nduration: 1" + b"0" * 40 + b"\n", "digits"),
+    ],
+)
+def test_any_content_of_a_task_file_is_one_error_naming_the_file(tmp_path, content, message):
+    from vtt.cli import main
+
+    path = tmp_path / "bad.yaml"
+    path.write_bytes(content)
+    with pytest.raises(TaskError, match=_escape(message)):
+        load_task(path)
+    assert main(["run", str(path)]) == 2

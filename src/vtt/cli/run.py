@@ -7,7 +7,10 @@ import json
 import signal
 import sys
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, float_in
+
+#: Longest run `--duration` takes [s]: a day of robot time.
+MAX_DURATION = 86400.0
 
 #: Exit status of a run that ended with a fault, or was stopped from outside.
 EXIT_FAULT = 1
@@ -52,6 +55,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--backend", default="sim", help="sim (default), emulator, or a robot file (ROBOT.yaml)"
     )
     p.add_argument("--port", help="serial port of the master (with a robot file)")
-    p.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
+    p.add_argument(
+        "--duration",
+        type=float_in(0.02, MAX_DURATION),
+        help="run this long [s] instead of the task's (at least one 0.02 s control period)",
+    )
     p.add_argument("--log", help="write the run's log to this file")
     p.add_argument("--json", action="store_true", help="print one summary object last on stdout")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, float_in, int_in
 
 
 def cmd_video(args: argparse.Namespace) -> None:
@@ -20,7 +20,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("log", help="a run's log (.mcap)")
     p.add_argument("-o", "--output", required=True, help="video to write (.mp4)")
-    p.add_argument("--fps", type=int, default=20, help="frames per second (default 20)")
+    p.add_argument("--fps", type=int_in(1, 120), default=20, help="frames per second (default 20)")
     p.add_argument(
-        "--speed", type=float, default=1.0, help="simulated seconds per video second (default 1)"
+        "--speed",
+        type=float_in(1e-3, 1e4),
+        default=1.0,
+        help="simulated seconds per video second (default 1)",
     )

@@ -44,6 +44,7 @@ import yaml
 from vtt.control.sequences import FORMAT as SEQUENCE_FORMAT
 from vtt.control.sequences import TaskSequence
 from vtt.errors import ControlError, VttError
+from vtt.files import load_file
 from vtt.tasks.spec import (
     FORMAT,
     MOTIONS,
@@ -244,18 +245,11 @@ def task_to_dict(task: Task) -> dict[str, Any]:
 
 
 def _read(path: Path) -> Any:
+    """The parsed task file (:func:`vtt.files.load_file`: any content fails with one error)."""
     suffix = path.suffix.lower()
     if suffix not in (".yaml", ".yml", ".json"):
         raise TaskError(f"'{path}': unknown task file type '{suffix}'; use .yaml, .yml or .json")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise TaskError(f"cannot read '{path}': {exc.strerror or exc}") from exc
-    try:
-        return json.loads(text) if suffix == ".json" else yaml.safe_load(text)
-    except (json.JSONDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise TaskError(f"'{path.name}' is not valid {suffix[1:].upper()}: {first}") from exc
+    return load_file(path, TaskError, "task file")
 
 
 def load_task(path: str | Path) -> Task:
