@@ -11,9 +11,9 @@ import pytest
 
 from vtt.core.signals import Command, ControllerDiagnostics, MemberCommand, ModuleState, Observation
 from vtt.core.supervisor import LINK_TIMEOUT, Supervisor
+from vtt.session import run_task
 from vtt.tasks.io import load_task, task_from_dict, task_to_dict
 from vtt.tasks.library import find_task
-from vtt.tasks.session import run_task
 from vtt.truss.library import configuration
 from vttmod.modes import MODE_HOLD, STATUS_SATURATED, STATUS_SENSOR
 
@@ -160,8 +160,11 @@ def test_a_burst_of_link_loss_on_the_twin_is_a_fault_only_past_the_link_timeout(
     result = run_task(task_from_dict(data), "sim")
     assert result.ok != faulted
     if faulted:
-        assert {f.kind for f in result.faults} == {"link_loss"}
-        assert len(result.faults) == 6  # every module of the tetrahedron, reported once each
+        lost = [f for f in result.faults if f.kind == "link_loss"]
+        assert result.faults[: len(lost)] == lost  # first: every module's link, once each
+        assert len(lost) == 6
+        # the modules' watchdogs held them meanwhile; their status arrives when the link is back
+        assert {f.kind for f in result.faults} <= {"link_loss", "watchdog"}
         first = min(f.time for f in result.faults) - 2.0
         assert LINK_TIMEOUT < first <= LINK_TIMEOUT + 0.06  # plus up to a report and a tick
 
@@ -181,3 +184,19 @@ def test_the_fault_is_in_the_mcap_log_and_on_diagnostics(tmp_path):
                 module.append(m.log_time_ns * 1e-9)
     assert supervisor == [{"kind": "sensor", "member": "m03", "reaction": "hold"}]
     assert module and module[0] == pytest.approx(result.faults[0].time, abs=1e-6)
+
+
+def test_a_module_losing_power_on_the_emulator_ends_the_run_with_its_log_closed(tmp_path):
+    from vtt.core.mcapio import read_records
+    from vtt.core.runlog import read_log
+
+    data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
+    data["faults"] = [{"type": "power_off", "at": 2.0, "member": "m13"}]
+    log = tmp_path / "p.mcap"
+    result = run_task(task_from_dict(data), "emulator", log=log)
+    assert not result.ok and [f.kind for f in result.faults] == ["module_timeout"]
+    assert 2.0 < result.faults[0].time < 2.5 and result.duration_s < 3.0
+    assert read_records(log).complete  # the timeout no longer discards the run's record
+    logged = read_log(log)
+    assert logged.metadata["faults"][0]["kind"] == "module_timeout"
+    assert len(logged.signals["time"]) == len(result.recording["time"]) > 100

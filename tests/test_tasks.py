@@ -196,3 +196,85 @@ def test_preflight_stroke_check_agrees_with_the_member_lengths_of_the_reference(
         else:
             with pytest.raises(PreflightError, match="outside its stroke"):
                 preflight(task_from_dict(data))
+
+
+@pytest.mark.parametrize(
+    "trajectory",
+    ["x_line", "y_line", "z_line", "xy_circle", "yz_circle", "xz_circle", "oblique_circle"],
+)
+def test_the_library_grasp_task_is_the_paper_experiment_s_trial(trajectory):
+    from vtt.experiments.common import TrialSpec, calibrated_params
+    from vtt.experiments.manipulation import grasp_trial as experiment_trial
+    from vtt.tasks.trials import grasp_trial
+
+    ours = grasp_trial(find_task(f"grasp_{trajectory}"))
+    theirs = experiment_trial(
+        TrialSpec("manipulation", "t", "paper", 1, {"trajectory": trajectory}), calibrated_params()
+    )
+    assert ours.grasp_nodes == theirs.grasp_nodes and ours.controller == theirs.controller
+    assert ours.duration == pytest.approx(theirs.duration)
+    assert [r.time for r in ours.removals] == pytest.approx([r.time for r in theirs.removals])
+    assert ours.drop.distance == theirs.drop.distance and ours.drop.after == theirs.drop.after
+    for box, other in zip(ours.scene.boxes, theirs.scene.boxes, strict=True):
+        assert (box.size, box.mass, box.static, box.friction) == (
+            other.size, other.mass, other.static, other.friction,
+        )  # fmt: skip
+        assert np.allclose(box.position, other.position)
+    for t in np.linspace(0.0, theirs.duration, 97):
+        a, b = ours.reference(float(t)), theirs.reference(float(t))
+        for n in ours.grasp_nodes:
+            assert np.allclose(a.positions[n], b.positions[n], atol=1e-12)
+            assert np.allclose(a.forces[n], b.forces[n], atol=1e-12)
+            assert np.allclose(a.velocities[n], b.velocities[n], atol=1e-12)
+
+
+def test_a_robot_whose_lengths_were_never_zeroed_is_refused_before_it_starts():
+    from vtt.core.signals import ModuleState, Observation
+    from vtt.tasks.preflight import START_LENGTH_TOLERANCE, check_start
+
+    task = find_task("tetrahedron_push_z")
+    truss = task_truss(task)
+    lengths = lengths_from_positions(truss)
+
+    def observation(changes):
+        states = {
+            m: ModuleState(float(v), 0.0) for m, v in zip(truss.member_names, lengths, strict=True)
+        }
+        states.update(changes)
+        return Observation(0.0, states)
+
+    near = lengths[truss.member_index("m13")] + 0.9 * START_LENGTH_TOLERANCE
+    check_start(task, truss, observation({"m13": ModuleState(float(near), 0.0)}))
+    with pytest.raises(PreflightError, match=r"member 'm13' reads 0.600 m but the task starts at"):
+        check_start(task, truss, observation({"m13": ModuleState(0.6, 0.0)}))  # l_min: not zeroed
+    states = observation({}).modules
+    del states["m01"]
+    with pytest.raises(PreflightError, match="module m01 sends no state"):
+        check_start(task, truss, Observation(0.0, states))
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (b"format: vtt-task/2\nname: a\nname: b\n", "duplicate key 'name'"),
+        (b"\xff\xfeformat", "is not UTF-8 text"),
+        (
+            b"a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1, 1]\n"
+            + b"".join(
+                b"%c: &%c [*%c, *%c, *%c, *%c, *%c, *%c, *%c, *%c, *%c, *%c]\n"
+                % ((98 + i, 98 + i) + (97 + i,) * 10)
+                for i in range(8)
+            ),
+            "values",
+        ),  # fmt: skip
+        (b"format: vtt-task/2\nduration: 1" + b"0" * 40 + b"\n", "digits"),
+    ],
+)
+def test_any_content_of_a_task_file_is_one_error_naming_the_file(tmp_path, content, message):
+    from vtt.cli import main
+
+    path = tmp_path / "bad.yaml"
+    path.write_bytes(content)
+    with pytest.raises(TaskError, match=_escape(message)):
+        load_task(path)
+    assert main(["run", str(path)]) == 2

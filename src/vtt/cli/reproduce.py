@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, non_negative_int, positive_int
 from vtt.experiments.backends import BACKENDS
 
 
@@ -22,6 +22,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         seed=args.seed,
         command=" ".join(["vtt", *sys.argv[1:]]),
         backend=args.backend,
+        force=args.force,
         **options,
     )
     print(f"report: {Path(args.out) / 'report.md'}")
@@ -43,8 +44,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME",
         help="controller to compare (repeatable; default paper, decoupled, vtt-plus)",
     )
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPUs)")
-    p.add_argument("--seed", type=int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
+    )
+    p.add_argument("--seed", type=non_negative_int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--force", action="store_true", help="replace an earlier run in --out (its files only)"
+    )
     p.add_argument(
         "--backend",
         choices=BACKENDS,

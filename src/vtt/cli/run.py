@@ -8,7 +8,10 @@ import signal
 import sys
 from pathlib import Path
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, float_in
+
+#: Longest run `--duration` takes [s]: a day of robot time.
+MAX_DURATION = 86400.0
 
 #: Exit status of a run that ended with a fault, or was stopped from outside.
 EXIT_FAULT = 1
@@ -16,8 +19,8 @@ EXIT_STOPPED = 130
 
 
 def cmd_run(args: argparse.Namespace) -> None:
+    from vtt.session import StopRequest, print_summary, run_task
     from vtt.tasks.library import find_task
-    from vtt.tasks.session import StopRequest, print_summary, run_task
 
     task = find_task(args.task)
     log = args.log
@@ -68,7 +71,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--backend", default="sim", help="sim (default), emulator, or a robot file (ROBOT.yaml)"
     )
     p.add_argument("--port", help="serial port of the master (with a robot file)")
-    p.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
+    p.add_argument(
+        "--duration",
+        type=float_in(0.02, MAX_DURATION),
+        help="run this long [s] instead of the task's (at least one 0.02 s control period)",
+    )
     p.add_argument("--log", help="write the run's log to this file")
     p.add_argument("--json", action="store_true", help="print one summary object last on stdout")
     p.add_argument(

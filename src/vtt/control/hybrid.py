@@ -26,7 +26,7 @@ from vtt.core.signals import (
     ModuleSettings,
     Observation,
 )
-from vtt.errors import ControlError, VttError
+from vtt.errors import ControlError, VttError, shorten
 from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
 from vtt.truss.model import Truss
 from vtt.truss.statics import NodeStatics, weight_vector
@@ -52,7 +52,7 @@ def commanded_node_force(
     desired_force: np.ndarray,
     desired_position: np.ndarray,
     current_position: np.ndarray,
-    k_pos: np.ndarray,
+    k_pos: np.ndarray | float,
 ) -> np.ndarray:
     """Eq. (6) of the paper: F_cmd = F_des + k_pos (P_des − P_curr) [N].
 
@@ -60,12 +60,12 @@ def commanded_node_force(
         desired_force: F_des, the force the node should apply to its environment [N].
         desired_position: P_des [m].
         current_position: P_curr [m].
-        k_pos: Stiffness gain, 3×3 [N/m].
+        k_pos: Stiffness gain, 3×3 (or a scalar) [N/m].
 
     Each argument but ``k_pos`` is one node's 3-vector or a stack of them, (n, 3).
     """
     error = np.asarray(desired_position, float) - np.asarray(current_position, float)
-    return np.asarray(desired_force, float) + np.dot(error, k_pos.T)  # k_pos @ error, each row
+    return np.asarray(desired_force, float) + np.dot(error, np.transpose(k_pos))  # k_pos @ error
 
 
 def scale_into_limits(forces: np.ndarray, limits: np.ndarray) -> tuple[np.ndarray, float]:
@@ -213,6 +213,9 @@ class TrussController:
         missing = [n for n in self.config.controlled_nodes if n not in reference.positions]
         if missing:
             return self._hold(f"reference has no position for {missing}")
+        strangers = [n for n in reference.lengths if n not in self.truss.member_names]
+        if strangers:
+            return self._hold(f"reference lengths for unknown members {shorten(strangers)}")
         lengths, forces = measurements
         try:
             pose = self._pose_of(lengths)
@@ -299,9 +302,15 @@ class TrussController:
         assert self._hold_lengths is not None
         commands = {}
         for i, name in self._held_members:
-            target = reference.lengths.get(name, self._hold_lengths[i])
+            target = reference.lengths.get(name)
+            target = self._hold_lengths[i] if target is None else self._in_stroke(i, target)
             commands[name] = MemberCommand.length_mode(target)
         return commands
+
+    def _in_stroke(self, i: int, length: float) -> float:
+        """A reference length of member ``i`` clipped to its stroke [m]."""
+        low, high = self.truss.length_limits[i]
+        return float(min(max(length, low), high))
 
     def _length_command(self, P: np.ndarray, residual: float, reference: Reference) -> Command:
         """Pure length control: every member to the lengths of the reference pose.
@@ -319,7 +328,8 @@ class TrussController:
         lengths = np.clip(lengths, self.truss.length_limits[:, 0], self.truss.length_limits[:, 1])
         lengths = np.where(self._at_nodes, lengths, self._hold_lengths)
         for name, value in reference.lengths.items():
-            lengths[self.truss.member_index(name)] = value
+            i = self.truss.member_index(name)
+            lengths[i] = self._in_stroke(i, value)
         commands = {
             m: MemberCommand.length_mode(v)
             for m, v in zip(self.truss.member_names, lengths.tolist(), strict=True)

@@ -50,6 +50,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +74,8 @@ from vtt.experiments import plots
 from vtt.experiments.common import (
     Agreement,
     AgreementSection,
+    JsonRecord,
+    TrialParams,
     TrialResult,
     TrialSpec,
     scene_options,
@@ -86,7 +89,7 @@ from vtt.experiments.grasp_trial import (
     grasp_trial_runner,
     rmse,
 )
-from vtt.experiments.markdown import fmt, ratio, verdict
+from vtt.experiments.markdown import fmt, ratio, section, table, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, PAD_FRICTION, STACKING_BOX_MASS, Box, Scene
 from vtt.truss.library import GRASP_NODES, configuration
@@ -137,7 +140,7 @@ PLACE_Z_TOLERANCE = 0.01
 #: --quick: the approach (closing onto box 1) is shortened to this [s].
 QUICK_APPROACH_TIME = 2.0
 
-#: The paper's run: about 4 min 50 s (DESIGN.md).
+#: The paper's run: about 4 min 50 s (docs/design.md).
 PAPER_DURATION = 290.0
 
 #: Fig. 15's snapshot times (0:00, 1:13, 1:52, 3:31, 4:23, 4:40 of about 4:50)
@@ -303,13 +306,23 @@ def planned_outcome(seq: TaskSequence | None = None) -> dict[str, Any]:
     return out
 
 
+@dataclass(frozen=True)
+class TransferParams(TrialParams):
+    """A transfer: the whole sequence, or with ``quick`` the first grasp and lift only."""
+
+    quick: bool = False
+
+
+PARAMS = TransferParams
+
+
 # --- metrics ---------------------------------------------------------------------------------
 def measured_grasp_force(
     truss: Truss, signals: Mapping[str, np.ndarray], index: tuple[int, int], axis: np.ndarray
 ) -> np.ndarray:
     """Grasp force per tick [N] from the member load cells and eq. (4), at the controller's
     forward-kinematics node positions (what the controller measures, also in the
-    length-control phases, whose commands carry no ``F_meas``)."""
+    length-control phases, whose ``F_meas`` is NaN: eq. (5) is not computed there)."""
     a, b = index
     out = np.empty(len(signals["time"]))
     for k, (forces, P) in enumerate(zip(signals["force"], signals["node_positions"], strict=True)):
@@ -318,15 +331,57 @@ def measured_grasp_force(
     return out
 
 
+@dataclass(frozen=True)
+class PhaseTiming(JsonRecord):
+    """One phase of the sequence: its kind, start and duration [s]."""
+
+    kind: str
+    start_s: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class TransferMetrics(JsonRecord):
+    """The metrics of one transfer (see the module docstring).
+
+    Attributes:
+        success: Box 1 on pile 2, box 2 on box 1, neither dropped in a carry (quick:
+            box 1 not dropped).
+        placed: Per box, whether it ended where the sequence puts it.
+        dropped, slipped: Boxes that left the grasp, or slipped in it, during a carry.
+        duration_s: The sequence's time [s]; run_time_s: the run's [s].
+        rmse_force: Grasp force (load cells, eq. 4) against 12 N while carrying [N].
+        max_slip: Largest slip of a carried box from the grasp midpoint [m].
+        final_positions: Per box, its centre at the end [m].
+        phases: Each phase's kind and timing.
+        saturated_fraction: Fraction of ticks with a member at its force limit.
+        faults: Latched fault bits the modules raised (names).
+        invalid_ticks: Ticks whose input the controller rejected.
+    """
+
+    success: bool
+    placed: dict[str, bool]
+    dropped: tuple[str, ...]
+    slipped: tuple[str, ...]
+    duration_s: float
+    run_time_s: float
+    rmse_force: float
+    max_slip: float
+    final_positions: dict[str, list[float]]
+    phases: tuple[PhaseTiming, ...]
+    saturated_fraction: float
+    faults: tuple[str, ...]
+    invalid_ticks: int
+
+
 def trial_metrics(
     signals: Mapping[str, np.ndarray], seq: TaskSequence, truss: Truss, index, axis
-) -> dict:
+) -> TransferMetrics:
     """Success, timing, grasp force while carrying, slips (see the module docstring)."""
     t = signals["time"]
     phases = np.array([seq.phase_at(float(x))[0] for x in t])
     a, b = index
     true_mid = 0.5 * (signals["true_node_positions"][:, a] + signals["true_node_positions"][:, b])
-    out: dict[str, Any] = {}
     carried = np.array([carried_box(seq, int(p)) or "" for p in phases])
     slips = []
     dropped, slipped = [], []
@@ -350,23 +405,24 @@ def trial_metrics(
         "box2": _placed(final["box2"], box2_goal),
     }
     status = np.bitwise_or.reduce(signals["status"].astype(np.int64), axis=None)
-    out["success"] = bool(all(placed.values()) and not dropped and len(slips) == 2)
-    out["placed"] = placed
-    out["dropped"] = dropped
-    out["slipped"] = slipped
-    out["duration_s"] = float(seq.duration)
-    out["run_time_s"] = float(t[-1] - t[0] + CONTROL_PERIOD)
-    out["rmse_force"] = float(rmse(force_errors))
-    out["max_slip"] = max(slips) if slips else math.nan
-    out["final_positions"] = {box: [float(v) for v in p] for box, p in final.items()}
-    out["phases"] = [
-        {"kind": p.kind, "start_s": float(seq.starts[i]), "duration_s": float(seq.durations[i])}
-        for i, p in enumerate(seq.phases)
-    ]
-    out["saturated_fraction"] = float(np.mean(signals["saturated"].any(axis=1)))
-    out["faults"] = status_names(int(status) & STATUS_FAULTS)
-    out["invalid_ticks"] = int(np.count_nonzero(~signals["cmd_valid"].astype(bool)))
-    return out
+    return TransferMetrics(
+        success=bool(all(placed.values()) and not dropped and len(slips) == 2),
+        placed=placed,
+        dropped=tuple(dropped),
+        slipped=tuple(slipped),
+        duration_s=float(seq.duration),
+        run_time_s=float(t[-1] - t[0] + CONTROL_PERIOD),
+        rmse_force=float(rmse(force_errors)),
+        max_slip=max(slips) if slips else math.nan,
+        final_positions={box: [float(v) for v in p] for box, p in final.items()},
+        phases=tuple(
+            PhaseTiming(p.kind, float(seq.starts[i]), float(seq.durations[i]))
+            for i, p in enumerate(seq.phases)
+        ),
+        saturated_fraction=float(np.mean(signals["saturated"].any(axis=1))),
+        faults=tuple(status_names(int(status) & STATUS_FAULTS)),
+        invalid_ticks=int(np.count_nonzero(~signals["cmd_valid"].astype(bool))),
+    )
 
 
 def _placed(position: np.ndarray, goal: np.ndarray) -> bool:
@@ -386,7 +442,7 @@ def controller_config(name: str) -> ControllerConfig:
 def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
     """One transfer per controller (quick: the first grasp and lift)."""
     return [
-        TrialSpec(NAME, f"transfer/{c}/seed{SEED}", c, SEED, {"quick": bool(quick)})
+        TrialSpec(NAME, f"transfer/{c}/seed{SEED}", c, SEED, TransferParams(bool(quick)))
         for c in controllers
         if c in CONTROLLERS
     ]
@@ -394,7 +450,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a transfer [s] (for scheduling and the time-left estimate)."""
-    return float(sequence(bool(spec.params.get("quick", False))).duration)
+    return float(sequence(spec.params.quick).duration)
 
 
 def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
@@ -404,7 +460,7 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     nodes = GRASP_NODES[CONFIGURATION]
     a, b = truss.node_index(nodes[0]), truss.node_index(nodes[1])
     axis = grasp_axis(truss.positions[a], truss.positions[b])
-    quick = bool(spec.params.get("quick", False))
+    quick = spec.params.quick
     seq = sequence(quick)
     reference = TransferReference(seq, axis, carried_mass(spec.controller, STACKING_BOX_MASS))
     return GraspTrial(
@@ -418,7 +474,7 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     )
 
 
-def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
+def outcome_metrics(outcome: GraspOutcome) -> TransferMetrics:
     """The transfer's metrics (:func:`trial_metrics`); quick: success is not dropping."""
     trial = outcome.trial
     reference = trial.reference
@@ -427,24 +483,24 @@ def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
     values = trial_metrics(
         signals, reference.sequence, trial.scene.truss, trial.grasp_indices, reference.axis
     )
-    if outcome.spec.params.get("quick"):  # the first lift only: nothing to stack
-        values["success"] = bool(not values["dropped"])
+    if outcome.spec.params.quick:  # the first lift only: nothing to stack
+        return replace(values, success=not values.dropped)
     return values
 
 
-def outcome_failure(values: dict[str, Any], outcome: GraspOutcome) -> str | None:
+def outcome_failure(values: TransferMetrics, outcome: GraspOutcome) -> str | None:
     """A box dropped, not stacked, a module fault or a slip; None for a clean transfer."""
-    if values["dropped"]:
-        return f"dropped {', '.join(values['dropped'])} during a carry"
-    if not values["success"]:
-        wrong = [b for b, ok in values["placed"].items() if not ok]
+    if values.dropped:
+        return f"dropped {', '.join(values.dropped)} during a carry"
+    if not values.success:
+        wrong = [b for b, ok in values.placed.items() if not ok]
         return f"not stacked: {', '.join(wrong)} not where the sequence puts it"
-    if values["faults"]:
-        return f"module faults: {', '.join(values['faults'])}"
-    if values["slipped"]:
+    if values.faults:
+        return f"module faults: {', '.join(values.faults)}"
+    if values.slipped:
         return (
-            f"stacked, but {', '.join(values['slipped'])} slipped "
-            f"{values['max_slip'] * 100:.1f} cm in the grasp during a carry"
+            f"stacked, but {', '.join(values.slipped)} slipped "
+            f"{values.max_slip * 100:.1f} cm in the grasp during a carry"
         )
     return None
 
@@ -474,7 +530,7 @@ def summarize(results: list[TrialResult]) -> dict:
             "phases": m.get("phases", []),
             "saturated_fraction": m.get("saturated_fraction", math.nan),
             "faults": m.get("faults", []),
-            "quick": bool(r.spec.params.get("quick", False)),
+            "quick": r.spec.params.quick,
             "failure": r.failure,
         }
     return out
@@ -525,23 +581,18 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
         "box 2 2.5 cm above box 1. The grasp nodes open 3 cm each side around a box they do not "
         "hold.",
         "",
-        "| controller | success | time [s] (paper ≈ 290) | grasp force RMSE vs 12 N [N] | "
-        "largest slip [cm] | failure |",
-        "|---|---|---|---|---|---|",
     ]
-    for controller in CONTROLLERS:
-        c = summary.get(controller)
-        if c is None:
-            continue
-        quick = " (quick: first lift only)" if c["quick"] else ""
-        parts.append(
-            f"| {controller} | {'yes' if c['success'] else '**no**'}{quick} | "
-            f"{c['duration_s']:.1f} | {c['rmse_force']:.2f} | {c['max_slip'] * 100:.1f} | "
-            f"{c['failure'] or ''} |"
-        )
-    for caption, path in figures:
-        parts += ["", f"![{caption}]({Path(path).as_posix()})", "", f"*{caption}*"]
-    return "\n".join(parts) + "\n"
+    rows = [
+        [controller,
+         ("yes" if c["success"] else "**no**") + (" (quick: first lift)" if c["quick"] else ""),
+         f"{c['duration_s']:.1f}", f"{c['rmse_force']:.2f}", f"{c['max_slip'] * 100:.1f}",
+         c["failure"] or ""]
+        for controller in CONTROLLERS
+        if (c := summary.get(controller)) is not None
+    ]  # fmt: skip
+    header = ["controller", "success", "time [s] (paper ≈ 290)", "grasp force RMSE vs 12 N [N]",
+              "largest slip [cm]", "failure"]  # fmt: skip
+    return section([*parts, *table(header, rows)], figures)
 
 
 def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:

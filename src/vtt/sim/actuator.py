@@ -6,7 +6,7 @@ quasi-static: the motor is taken to reach its speed within one module period
 (10 ms), as a small gear motor does when the load's inertia reaches it divided
 by the square of a ~51:1 ratio; acceleration transients are left out.
 
-Sign conventions (DESIGN.md): a positive rate extends the member; PWM
+Sign conventions (docs/design.md): a positive rate extends the member; PWM
 ``u > 0`` drives it to extend; the axial force is positive in compression,
 i.e. the load the actuator pushes against when it extends. A tension
 (negative) force is the load it pulls against when it retracts.
@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vtt.sim.checks import SimulationParameterError, fraction, positive
+from vttmod.hardware import COLUMN_PITCH, MOTOR_NO_LOAD_RPM
 
 
 @dataclass(frozen=True)
@@ -88,10 +89,10 @@ class SpiralZipperParams:
             step-like low-force response of the paper.
     """
 
-    no_load_speed: float = 118.0
+    no_load_speed: float = MOTOR_NO_LOAD_RPM
     stall_torque: float = 7.8
     stall_current: float = 20.0
-    pitch: float = 0.0254
+    pitch: float = COLUMN_PITCH
     efficiency: float = 0.15
     breakaway_pwm: float = 0.25
     free_speed: float = field(init=False, repr=False)

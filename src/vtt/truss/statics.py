@@ -1,6 +1,6 @@
 """Statics of the truss: loads, node forces, member forces for wanted node forces, equilibrium.
 
-Conventions (DESIGN.md): member force ``λ_i > 0`` is compression (the member
+Conventions (docs/design.md): member force ``λ_i > 0`` is compression (the member
 pushes its nodes apart); the member forces on all nodes are ``Jᵀλ``; ``W`` is
 the external load other than contact; ``F = Jᵀλ + W`` is the force each node
 applies to what it touches; at equilibrium a free node has ``F_k = 0`` and a
@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from vtt.errors import MechanismError, TrussError
+from vtt.errors import MechanismError, TrussError, shorten
 from vtt.truss.kinematics import (
     _positions,
     cached_for_truss,
@@ -352,14 +352,13 @@ def _stacked_pattern(truss: Truss, ks: Sequence[int]) -> _StackedPattern:
                 entries.append((3 * row + axis) * members.size + c)
                 near.append(c * width + 3 * k + axis)
                 far_entries.append(c * width + 3 * other + axis)
-    index = {"dtype": np.intp}
     return _StackedPattern(
         members,
-        np.array(node, **index),
-        np.array(far, **index),
-        np.array(entries, **index),
-        np.array(near, **index),
-        np.array(far_entries, **index),
+        np.array(node, dtype=np.intp),
+        np.array(far, dtype=np.intp),
+        np.array(entries, dtype=np.intp),
+        np.array(near, dtype=np.intp),
+        np.array(far_entries, dtype=np.intp),
     )
 
 
@@ -416,10 +415,10 @@ def solve_statics(
         unbalanced = np.where(truss.fixed, 0.0, F)
         k, axis = np.unravel_index(int(np.argmax(np.abs(unbalanced))), unbalanced.shape)
         raise MechanismError(
-            f"the load on '{truss.name}' cannot be balanced: {residual:.3g} N stays unbalanced "
-            f"(largest {unbalanced[k, axis]:+.3g} N on node '{truss.node_names[k]}' along "
-            f"{'xyz'[axis]}); the truss has {mechanisms} mechanism mode(s) that the load "
-            "excites: add members or supports, or run rigidity_analysis() to see them"
+            f"{shorten(truss.name, 40)} is a mechanism under its load: {residual:.3g} N "
+            f"unbalanced, largest {unbalanced[k, axis]:+.3g} N on node "
+            f"{shorten(truss.node_names[k], 30)} along {'xyz'[axis]} ({mechanisms} mechanism "
+            "mode(s)); add members or supports (rigidity_analysis() shows them)"
         )
     reactions = {
         truss.node_names[k]: np.where(truss.fixed[k], -F[k], 0.0)
