@@ -80,20 +80,102 @@ def test_deploy_without_mpremote_says_how_to_install_it(robot_file, monkeypatch)
         firmware.deploy(robot_file, "/dev/ttyUSB0", "member", mac="24:0a:c4:00:00:01")
 
 
-def test_deploy_copies_every_file_with_mpremote_then_resets(robot_file, tmp_path, monkeypatch):
-    log = tmp_path / "calls.txt"
-    tool = tmp_path / "bin" / "mpremote"
-    tool.parent.mkdir()
-    tool.write_text(
-        f"#!{sys.executable}\nimport sys\n"
-        f"open({str(log)!r}, 'a').write(' '.join(sys.argv[1:]) + '\\n')\n"
-    )
-    tool.chmod(0o755)
-    monkeypatch.setenv("PATH", str(tool.parent))
+FAKE_MPREMOTE = """\
+import shutil, sys
+from pathlib import Path
+args = sys.argv[1:]
+open({log!r}, "a").write(" ".join(args) + "\\n")
+if "exec" in args:
+    print({answer!r})
+elif args[2:5] == ["fs", "cp", "-r"] or args[2:4] == ["fs", "cp"]:
+    source = Path(args[-2])
+    target = Path({board!r}) / source.name
+    if source.is_dir():
+        shutil.copytree(source, target)
+    else:
+        shutil.copy(source, target)
+"""
+
+
+@pytest.fixture
+def fake_board(tmp_path, monkeypatch):
+    """An mpremote on PATH whose board answers ``answer`` and keeps what is copied to it."""
+
+    def make(answer):
+        log, board = tmp_path / "calls.txt", tmp_path / "board"
+        board.mkdir()
+        tool = tmp_path / "bin" / "mpremote"
+        tool.parent.mkdir()
+        script = FAKE_MPREMOTE.format(log=str(log), answer=answer, board=str(board))
+        tool.write_text(f"#!{sys.executable}\n{script}")
+        tool.chmod(0o755)
+        monkeypatch.setenv("PATH", str(tool.parent))
+        return log, board
+
+    return make
+
+
+def test_deploy_copies_every_file_with_mpremote_then_resets(robot_file, fake_board):
+    log, board = fake_board("1.27.0 6")
     copied = firmware.deploy(robot_file, "/dev/ttyUSB3", "member", mac="24:0a:c4:00:00:02")
     assert copied == ["vttmod", "vttfw", "main.py", "vtt.json", "vtt.key"]
     calls = log.read_text().splitlines()
-    assert calls[0].startswith("connect /dev/ttyUSB3 fs cp -r ") and calls[0].endswith("vttmod :")
-    assert sum(" fs cp " in c for c in calls) == 5
+    assert calls[0].startswith("connect /dev/ttyUSB3 exec ")
+    assert calls[1:3] == [f"connect /dev/ttyUSB3 fs rm -r :{p}" for p in ("vttmod", "vttfw")]
+    copies = [c for c in calls if " fs cp " in c]
+    assert len(copies) == 5 and copies[0].endswith("vttmod :")
+    assert Path(copies[3].split()[-2]).name == "vtt.json"
     assert calls[-1] == "connect /dev/ttyUSB3 reset"
-    assert Path(calls[3].split()[-2]).name == "vtt.json"
+    assert json.loads((board / "vtt.json").read_text())["member"] == "m13"
+
+
+def _mpy_headers(folder):
+    return {p.relative_to(folder).as_posix(): p.read_bytes()[:4] for p in folder.rglob("*.mpy")}
+
+
+@pytest.mark.parametrize("answer", ["1.27.0 6", "1.24.1 6", "1.29.0 6"])
+def test_deploy_sends_bytecode_of_the_version_the_board_loads(robot_file, fake_board, answer):
+    _log, board = fake_board(answer)
+    firmware.deploy(robot_file, "/dev/ttyUSB3", "member", mac="24:0a:c4:00:00:01")
+    sources = {
+        p.relative_to(firmware.SOURCE).with_suffix(".mpy").as_posix()
+        for package in firmware.PACKAGES
+        for p in (firmware.SOURCE / package).glob("*.py")
+    }
+    headers = _mpy_headers(board)
+    assert set(headers) == sources
+    assert [p.name for p in board.rglob("*.py")] == ["main.py"]  # run as source at boot
+    # byte 0 'M', byte 1 the .mpy major version (MicroPython docs, "MicroPython .mpy files"),
+    # byte 2 zero: bytecode only, no native code whose minor version must match
+    assert {h[:3] for h in headers.values()} == {b"M\x06\x00"}
+
+
+@pytest.mark.parametrize(
+    "answer, message",
+    [
+        ("1.23.0 6", "needs 1.24.1 or newer"),
+        ("1.25.0 5", "loads version 5"),  # a board whose loader is not the compiler's
+    ],
+)
+def test_deploy_refuses_a_board_that_cannot_run_the_bytecode(
+    robot_file, fake_board, answer, message
+):
+    log, board = fake_board(answer)
+    with pytest.raises(BackendError, match=message):
+        firmware.deploy(robot_file, "/dev/ttyUSB3", "member", mac="24:0a:c4:00:00:01")
+    assert not any(" fs cp " in c for c in log.read_text().splitlines())
+
+
+def test_deploy_source_copies_py_and_asks_no_version(robot_file, fake_board):
+    log, board = fake_board("not asked")
+    firmware.deploy(
+        robot_file, "/dev/ttyUSB3", "member", mac="24:0a:c4:00:00:01", precompiled=False
+    )
+    assert (board / "vttmod" / "module.py").is_file() and not _mpy_headers(board)
+    assert not any(" exec " in c for c in log.read_text().splitlines())
+
+
+def test_a_board_without_micropython_is_named(robot_file, fake_board):
+    fake_board("rst:0x1 (POWERON_RESET),boot:0x13")
+    with pytest.raises(BackendError, match="is MicroPython flashed"):
+        firmware.deploy(robot_file, "/dev/ttyUSB3", "member", mac="24:0a:c4:00:00:01")

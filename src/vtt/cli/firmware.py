@@ -16,7 +16,7 @@ def cmd_firmware_keygen(args: argparse.Namespace) -> None:
 def cmd_firmware_deploy(args: argparse.Namespace) -> None:
     from vtt.firmware import deploy
 
-    files = deploy(args.robot, args.port, role=args.role, mac=args.mac)
+    files = deploy(args.robot, args.port, role=args.role, mac=args.mac, precompiled=not args.source)
     print(f"copied {len(files)} files to the {args.role} on {args.port}:")
     for name in files:
         print(f"    {name}")
@@ -48,6 +48,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("port", help="serial port of the board, e.g. /dev/ttyUSB0")
     p.add_argument("--role", choices=("member", "master"), default="member")
     p.add_argument("--mac", help="the board's MAC (default: asked from the board)")
+    p.add_argument(
+        "--source",
+        action="store_true",
+        help="copy .py source instead of .mpy compiled for the board's MicroPython (debugging)",
+    )
     p = fw_sub.add_parser("mac", help="Print the MAC of the board on a serial port.")
     p.set_defaults(func=cmd_firmware_mac)
     p.add_argument("port", help="serial port of the board")
