@@ -2,11 +2,16 @@
 //
 //   node tools/micropython/run.mjs tests/mpy/test_protocol.py [more files...]
 //
-// Copies src/vttmod/ and src/vttfw/ to /lib (so `import vttmod.x` works), the files of
+// Copies src/vttmod/ and src/vttfw/ to /lib (so `import vttmod.x` works; with MPY_LIB_DIR
+// set, the packages in that folder instead, e.g. the .mpy files `vtt firmware deploy` makes), the files of
 // tests/mpy/stubs/ (stand-ins for `machine`, `espnow`...) to /lib, and each
 // test file with its sibling .py files to /tests. Calls every top-level test_*
 // function, prints a FAIL line and the traceback for each failure, and closes
 // with `mpy: N passed, M failed`. Exits 1 if anything failed or nothing ran.
+// A test_* function that is a generator runs one step (up to its next `yield`) per call
+// from JavaScript: the WebAssembly port collects garbage only when a call from
+// JavaScript returns (ports/webassembly/main.c), so a test that measures the heap
+// yields where the collection must happen.
 import fs from "node:fs";
 import path from "node:path";
 import { fileURLToPath } from "node:url";
@@ -22,7 +27,7 @@ function copyTree(mp, hostDir, mpDir) {
     const hostPath = path.join(hostDir, entry.name);
     if (entry.isDirectory() && entry.name !== "__pycache__") {
       copyTree(mp, hostPath, `${mpDir}/${entry.name}`);
-    } else if (entry.isFile() && entry.name.endsWith(".py")) {
+    } else if (entry.isFile() && (entry.name.endsWith(".py") || entry.name.endsWith(".mpy"))) {
       mp.FS.writeFile(`${mpDir}/${entry.name}`, fs.readFileSync(hostPath));
     }
   }
@@ -41,6 +46,7 @@ const driver = (moduleName) => `
 import sys
 _mpy_passed = 0
 _mpy_failed = 0
+_mpy_steps = []
 try:
     _mpy_module = __import__(${JSON.stringify(moduleName)})
 except BaseException as exc:
@@ -54,12 +60,34 @@ if _mpy_module is not None:
         if not _mpy_name.startswith("test_") or not callable(_mpy_test):
             continue
         try:
-            _mpy_test()
-            _mpy_passed += 1
+            _mpy_result = _mpy_test()
+            if type(_mpy_result).__name__ == "generator":
+                _mpy_steps.append((_mpy_name, _mpy_result))
+            else:
+                _mpy_passed += 1
         except BaseException as exc:
             _mpy_failed += 1
             print("FAIL ${moduleName}::" + _mpy_name)
             sys.print_exception(exc)
+        _mpy_result = None
+
+
+def _mpy_step():
+    global _mpy_passed, _mpy_failed
+    if not _mpy_steps:
+        return False
+    name, steps = _mpy_steps[0]
+    try:
+        next(steps)
+        return True
+    except StopIteration:
+        _mpy_passed += 1
+    except BaseException as exc:
+        _mpy_failed += 1
+        print("FAIL ${moduleName}::" + name)
+        sys.print_exception(exc)
+    _mpy_steps.pop(0)
+    return True
 `;
 
 async function runFile(testFile) {
@@ -68,8 +96,9 @@ async function runFile(testFile) {
     stdout: (line) => process.stdout.write(line + "\n"),
     stderr: (line) => process.stderr.write(line + "\n"),
   });
-  copyTree(mp, path.join(root, "src", "vttmod"), "/lib/vttmod");
-  copyTree(mp, path.join(root, "src", "vttfw"), "/lib/vttfw");
+  const libDir = process.env.MPY_LIB_DIR || path.join(root, "src");
+  copyTree(mp, path.join(libDir, "vttmod"), "/lib/vttmod");
+  copyTree(mp, path.join(libDir, "vttfw"), "/lib/vttfw");
   copyTree(mp, path.join(root, "tests", "mpy", "stubs"), "/lib");
   mkdirs(mp, "/tests");
   const testDir = path.dirname(path.resolve(testFile));
@@ -78,6 +107,8 @@ async function runFile(testFile) {
   }
   mp.runPython("import sys\nsys.path.insert(0, '/tests')");
   mp.runPython(driver(path.basename(testFile, ".py")));
+  const step = mp.globals.get("_mpy_step");
+  while (step()) {}
   return { passed: mp.globals.get("_mpy_passed"), failed: mp.globals.get("_mpy_failed") };
 }
 

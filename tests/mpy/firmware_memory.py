@@ -1,0 +1,329 @@
+"""The member and master firmware's heap under MicroPython: joining, a minute of control,
+a reboot and a rejoin, with ``gc.mem_alloc()`` sampled every member tick.
+
+Run by tests/test_firmware_memory.py under the MicroPython WebAssembly port, with the
+firmware packages precompiled to ``.mpy`` as ``vtt firmware deploy`` sends them
+(``MPY_LIB_DIR``). Not a ``test_*.py`` file: the generic runner of tests/mpy would load
+the packages as source.
+
+How the heap is measured: the collector is disabled; every member tick (10 ms) the
+rig reads ``gc.mem_alloc()`` and then collects. A sample therefore counts the live
+objects plus everything allocated since the last collection, an upper bound of what
+the heap held at any instant of that tick. The baseline, taken before the firmware is
+imported, holds only the interpreter, the stand-in hardware modules and this rig's
+code, so the peak minus the baseline is what the firmware itself (and the host side
+of the rig, which is counted too: an over-estimate) needs. Member, master and host
+share one heap here; each board alone needs less.
+
+Prints one ``heap: PHASE PEAK_BYTES LIVE_BYTES`` line per phase (live: the largest heap
+right after a collection, -1 where the phase has no ticks), ``heap: baseline BYTES`` and
+``rig: NAME VALUE`` facts for the test to check that every phase really happened.
+"""
+
+import gc
+import sys
+
+import espnow
+import machine
+import network
+
+KEY = b"memory test key, 32 bytes long.."
+ROBOT = 5
+SLOT = 0
+MODULE_MAC = b"\x24\x0a\xc4\x00\x00\x01"
+MASTER_MAC = b"\x24\x0a\xc4\x00\x00\xaa"
+TARE = 1000  # raw HX711 counts at zero force
+METRES_PER_COUNT = 0.67e-3 / 4  # vttmod.sensing's default
+NEWTONS_PER_COUNT = 1.0 / 4380.0
+SPRING = 2000.0  # [N/m] what the member pushes against, from its rest length on
+REST_LENGTH = 1.0  # [m]
+FREE_SPEED = 118.0 / 60.0 * 0.0254  # [m/s] at full PWM
+CONTROL_MS = 60000  # the minute of control
+AFTER_REBOOT_MS = 5000
+HOST_PERIOD_MS = 20  # the host's control period
+
+
+class Heap:
+    """Peak of ``gc.mem_alloc()`` above ``baseline`` [bytes], per phase."""
+
+    def __init__(self, baseline):
+        self.baseline = baseline
+        self.peaks = {}
+        self.live = {}  # the heap right after a collection: what survives a tick
+        self.samples = 0
+
+    def note_live(self, phase):
+        """Record the heap at the start of a step (just collected)."""
+        used = gc.mem_alloc() - self.baseline
+        if used > self.live.get(phase, -1):
+            self.live[phase] = used
+
+    def sample(self, phase):
+        """Record the heap in use; the collection runs once this step returns to JavaScript
+        (the caller yields next)."""
+        used = gc.mem_alloc() - self.baseline
+        if used > self.peaks.get(phase, -1):
+            self.peaks[phase] = used
+        self.samples += 1
+        gc.collect()
+
+
+class Plant:
+    """One member against a spring: length from the PWM, force from the length."""
+
+    def __init__(self):
+        self.length = REST_LENGTH
+        self.pwm = 0.0
+
+    def step(self, dt):
+        self.length += self.pwm * FREE_SPEED * dt
+
+    def raw_load(self):
+        force = SPRING * max(0.0, self.length - REST_LENGTH)
+        return TARE + int(force / NEWTONS_PER_COUNT)
+
+
+class MemoryFile:
+    """The module's flash: its settings file, kept across the reboot."""
+
+    def __init__(self, values):
+        self.values = values
+
+    def load(self):
+        return dict(self.values)
+
+    def save(self, values):
+        self.values = dict(values)
+
+
+class Serial:
+    """The master's USB serial port: bytes from the host in, bytes to the host out."""
+
+    def __init__(self):
+        self.incoming = bytearray()
+        self.written = bytearray()
+
+    def read(self):
+        data = bytes(self.incoming)
+        self.incoming = bytearray()
+        return data
+
+    def write(self, data):
+        self.written.extend(data)
+
+
+class Rig:
+    """Master, member, plant and host on one millisecond clock."""
+
+    def __init__(self, heap):
+        self.heap = heap
+        from vttfw.hw import Clock, MasterBoard, MemberBoard
+        from vttfw.master import MasterFirmware
+        from vttfw.member import MemberFirmware
+        from vttmod import protocol as p
+        from vttmod import serial_link as s
+        from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH
+        from vttmod.module import ModuleConfig
+
+        self.p, self.s = p, s
+        self.modes = (MODE_HOLD, MODE_FORCE, MODE_LENGTH)
+        self.Clock, self.MemberBoard, self.MemberFirmware = Clock, MemberBoard, MemberFirmware
+        self.t = 0
+        self.plant = Plant()
+        plant = self.plant
+
+        class Encoder:  # the ESP32's pulse counter, on the plant's length
+            def __init__(self, unit, phase_a, phase_b, phases=4):
+                pass
+
+            def value(self):
+                return int((plant.length - REST_LENGTH) / METRES_PER_COUNT)
+
+        machine.Encoder = Encoder
+        config = ModuleConfig(tare_offset=TARE, length_offset=REST_LENGTH, stuck_samples=0)
+        self.flash = MemoryFile(
+            {"role": "member", "robot_id": ROBOT, "member": "m0", "module": config.to_dict()}
+        )
+        self.chip = machine.HX711Chip(34, 32, TARE)
+        self.serial = Serial()
+        network.mac = MASTER_MAC
+        self.master_board = MasterBoard(
+            machine=machine,
+            espnow=espnow,
+            network=network,
+            clock=Clock(self.now),
+            serial=self.serial,
+        )
+        machine.Pin(0).level = 1  # stop button released
+        self.master = MasterFirmware(self.master_board)
+        self.host = p.HostLink(KEY, ROBOT, b"epoch-01")
+        self.host_decoder = s.SerialDecoder()
+        self.nonces = 0
+        self.boots = 0
+        self.welcomes = 0
+        self.states = 0
+        self.commands = 0
+        self.forces = []
+        self.boot()
+        self.to_master(s.encode_peers([MODULE_MAC]))
+        self.to_master(s.encode_arm_stop(self.host.stop(p.STOP_HOST_FAILSAFE)))
+
+    def now(self):
+        return self.t
+
+    def random(self, n):
+        self.nonces += 1
+        return bytes([(self.nonces * 37 + i) & 0xFF for i in range(n)])
+
+    def boot(self):
+        """Power the member on (again): a new program over the same flash."""
+        network.mac = MODULE_MAC
+        board = self.MemberBoard(
+            machine=machine,
+            espnow=espnow,
+            network=network,
+            clock=self.Clock(self.now),
+            random=self.random,
+        )
+        board.config_file = self.flash
+        self.member_board = board
+        self.member = None  # the old program is garbage before the new one starts
+        self.member = self.MemberFirmware(board, KEY)
+        self.boots += 1
+
+    def to_master(self, payload):
+        self.serial.incoming.extend(self.s.encode_serial_frame(payload))
+
+    def radio(self, frame, mac=None):
+        self.to_master(self.s.encode_radio_tx(MODULE_MAC if mac is None else mac, frame))
+
+    def host_step(self, command):
+        p, s = self.p, self.s
+        written = bytes(self.serial.written)
+        self.serial.written = bytearray()
+        for payload in self.host_decoder.feed(written):
+            message = s.decode_serial_message(payload)
+            if message is None or message[0] != s.SER_RADIO_RX:
+                continue
+            opened = self.host.open(message[1][2])
+            if opened is None:
+                continue
+            if opened[0] == p.MSG_HELLO:
+                mac, _version, _boots, nonce = opened[3]
+                self.radio(self.host.welcome(mac, SLOT, nonce, self.random(p.NONCE_SIZE)))
+                self.welcomes += 1
+            elif opened[0] == p.MSG_STATE:
+                self.states += 1
+                self.forces.append(opened[3][1])
+                del self.forces[:-10]
+        if command is not None:
+            self.radio(self.host.command([(SLOT,) + command]), s.BROADCAST_MAC)
+            self.commands += 1
+
+    def millisecond(self, command):
+        """One millisecond of everything: master, member, plant, and the host's period."""
+        self.t += 1
+        self.master.poll()
+        for _sender, _to, frame in espnow.sent:
+            self.member_board.radio.espnow.deliver(MASTER_MAC, frame)
+        espnow.clear()
+        self.chip.raw = self.plant.raw_load()
+        self.member.poll()
+        for _sender, _to, frame in espnow.sent:
+            self.master_board.radio.espnow.deliver(MODULE_MAC, frame)
+        espnow.clear()
+        motor = self.member_board.motor
+        sign = 1.0 if motor.direction.value() else -1.0
+        self.plant.pwm = sign * motor.pwm.duty_u16() / 65535.0
+        self.plant.step(0.001)
+        if self.t % HOST_PERIOD_MS == 0:
+            self.host_step(command)
+
+    def tick(self, phase, command):
+        """A member tick (10 ms); a generator: yields once, after the heap sample."""
+        self.heap.note_live(phase)
+        for _ in range(10):
+            self.millisecond(command)
+        self.heap.sample(phase)
+        yield
+
+    def join(self, phase):
+        for _ in range(300):
+            yield from self.tick(phase, None)
+            if self.member.link.joined and self.states:
+                return
+        raise AssertionError("the member did not join in 3 s")
+
+    def control(self, phase, duration_ms):
+        """Length control out to 1.01 m, a force ramp to 15 N and back, the module
+        messages between (gains, tare, zero, fault reset), then hold."""
+        p = self.p
+        hold, force_mode, length_mode = self.modes
+        start = self.t
+        while self.t - start < duration_ms:
+            seconds = (self.t - start) / 1000.0
+            if seconds < 10.0:
+                command = (length_mode, 1.01, 0.0)
+            elif seconds < 40.0:
+                force = min(15.0, 1.0 * (seconds - 10.0))
+                command = (force_mode, force, 0.0)
+            elif seconds < 55.0:
+                command = (force_mode, max(0.0, 15.0 - (seconds - 40.0)), 0.0)
+            else:
+                command = (hold, 0.0, 0.0)
+            if self.t - start == 41000:
+                self.radio(self.host.seal(p.MSG_GAINS, p.encode_gains(SLOT, 0, 0.01, 0.02, 1.0)))
+            if self.t - start == 56000:
+                self.radio(self.host.seal(p.MSG_TARE, p.encode_tare(SLOT)))
+                self.radio(self.host.seal(p.MSG_ZERO_LENGTH, p.encode_zero_length(SLOT, 1.2)))
+                self.radio(self.host.seal(p.MSG_RESET_FAULTS, p.encode_reset_faults(SLOT, 0xFF)))
+            yield from self.tick(phase, command)
+
+
+def test_firmware_heap():
+    gc.collect()
+    yield
+    heap = Heap(gc.mem_alloc())
+    import vttfw.hw  # noqa: F401  (what a board imports: vttfw.main's imports)
+    import vttfw.master  # noqa: F401
+    import vttfw.member  # noqa: F401
+
+    heap.sample("import")
+    yield
+    rig = Rig(heap)
+    heap.sample("boot")
+    yield
+    yield from rig.join("join")
+    states_before = rig.states
+    yield from rig.control("control", CONTROL_MS)
+    states_in_control = rig.states - states_before
+    lengths = [rig.member.module.length]
+    rig.boot()
+    heap.sample("reboot")
+    yield
+    yield from rig.join("reboot")
+    yield from rig.control("after_reboot", AFTER_REBOOT_MS)
+    lengths.append(rig.member.module.length)
+    print("heap: baseline", heap.baseline)
+    for phase in ("import", "boot", "join", "control", "reboot", "after_reboot"):
+        print("heap:", phase, heap.peaks[phase], heap.live.get(phase, -1))
+    print("rig: samples", heap.samples)
+    print("rig: boots", rig.boots)
+    print("rig: welcomes", rig.welcomes)
+    print("rig: states_in_control", states_in_control)
+    print("rig: commands", rig.commands)
+    print("rig: boot_count", rig.flash.values.get("boot_count"))
+    print("rig: implementation", sys.implementation.name, sys.implementation._mpy & 0xFF)
+    print("rig: module_files", ",".join(sorted(m for m in sys.modules if m.startswith("vtt"))))
+    print(
+        "rig: mpy_loaded",
+        int(
+            all(
+                ".mpy" in str(getattr(sys.modules[m], "__file__", ""))
+                for m in sys.modules
+                if m.startswith("vtt")
+            )
+        ),
+    )
+    print("rig: length_after_zero", lengths[0])
+    print("rig: length_after_reboot", lengths[1])
