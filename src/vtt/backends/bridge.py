@@ -110,6 +110,7 @@ class _Member:
     last_command_seq: int = -1
     round_trips: list[float] = field(default_factory=list)
     welcomes: int = 0
+    firmware: int | None = None  # version word of the latest hello
     boot_count: int | None = None
     hello_nonce: bytes = b""  # of the hello answered last
 
@@ -234,7 +235,7 @@ class HardwareBackend(Backend):
             self._state(self._by_slot[slot], seq, body, now)
 
     def _welcome(self, radio_mac: bytes, hello: tuple) -> None:
-        mac, _firmware, boot_count, nonce = hello
+        mac, firmware, boot_count, nonce = hello
         slot = self.robot.slot_of_mac(mac)
         if slot is None or bytes(radio_mac) != bytes(mac):
             key = format_mac(mac)
@@ -245,6 +246,7 @@ class HardwareBackend(Backend):
             return  # a duplicate: a second welcome would replace the session offered
         member.hello_nonce = bytes(nonce)
         member.welcomes += 1
+        member.firmware = firmware
         member.boot_count = boot_count
         member.last_seq = None  # the module's sequence numbers restart with a hello
         self._radio(mac, self.link.welcome(mac, slot, nonce, os.urandom(p.NONCE_SIZE)))
@@ -404,7 +406,8 @@ class HardwareBackend(Backend):
     def link_statistics(self) -> dict[str, Any]:
         """Per member: states received, lost (sequence gaps), loss fraction, round trip
         (command sent to the first state reporting it) median and 95th percentile [s],
-        welcomes; and the master's counters, the serial decoder's, frames rejected."""
+        welcomes, the firmware version and boot count of the latest hello; and the
+        master's counters, the serial decoder's, frames rejected."""
         per_member = {}
         for name, m in self._members.items():
             trips = sorted(m.round_trips)
@@ -416,6 +419,8 @@ class HardwareBackend(Backend):
                 "round_trip_median": trips[len(trips) // 2] if trips else math.nan,
                 "round_trip_p95": trips[int(0.95 * (len(trips) - 1))] if trips else math.nan,
                 "welcomes": m.welcomes,
+                "firmware": m.firmware,
+                "boot_count": m.boot_count,
             }
         return {
             "members": per_member,

@@ -469,7 +469,8 @@ class Emulator:
         """An extra force on ``member``'s load cell [N] (someone leans on the member), held
         until set back to 0; the reading only, the physics do not feel it."""
         module = self._module(member)
-        per_count = module.flash.values["module"]["newtons_per_count"]
+        # the load cell's true scale, not the module's belief: a calibration must find it
+        per_count = self.plant.module_config(module.index)["newtons_per_count"]
         module.electronics.extra_counts = int(round(newtons / per_count))
 
     def set_load_cell(self, member: str, fault: str | None) -> None:

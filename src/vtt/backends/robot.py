@@ -6,19 +6,32 @@ Format ``vtt-robot/1`` (YAML or JSON)::
     robot_id: 1                     # 0..255, in every radio frame
     key_file: ~/.config/vtt/robot1.key   # relative paths are relative to this file
     master: "24:0a:c4:00:00:aa"     # optional: the master's MAC (for deploy)
+    calibration: robot1-calibration.yaml  # optional; relative to this file
     modules:                        # order = slot order; list them in truss order
       "24:0a:c4:00:00:01": {member: m03}
-      "24:0a:c4:00:00:02": {member: m13, metres_per_count: 1.71e-4, l_min: 0.62}
+      "24:0a:c4:00:00:02": {member: m13, l_min: 0.62}
 
 Each module entry names its member and may override any
 :class:`vttmod.module.ModuleConfig` key (limits, calibration, gains), which
 ``vtt firmware deploy`` writes to the module and the host bridge uses to read
 the module's length counts. The key itself is never in the robot file nor in
 the repository: ``vtt firmware keygen PATH`` makes one.
+
+The calibration file (format ``vtt-calibration/1``, written by
+``vtt robot calibrate-load-cell``, editable by hand) holds the measured scales
+of each member's sensors::
+
+    format: vtt-calibration/1
+    members:
+      m03: {newtons_per_count: 2.31e-4, metres_per_count: 1.69e-4}
+
+Its values join the module entries as if written there; a key in both places is
+an error (one value per fact).
 """
 
 from __future__ import annotations
 
+import math
 import os
 import stat
 from collections.abc import Mapping
@@ -34,7 +47,10 @@ from vttmod.protocol import MAC_SIZE, MAX_SLOTS
 from vttmod.sensing import METRES_PER_COUNT
 
 FORMAT = "vtt-robot/1"
-TOP_KEYS = ("format", "robot_id", "key_file", "master", "modules")
+TOP_KEYS = ("format", "robot_id", "key_file", "master", "calibration", "modules")
+CALIBRATION_FORMAT = "vtt-calibration/1"
+#: What a calibration file may hold per member: the scales of its two sensors.
+CALIBRATION_KEYS = ("newtons_per_count", "metres_per_count")
 KEY_SIZE = 32  # bytes of a robot key: the SHA-256 block's worth of secret is plenty
 
 
@@ -85,6 +101,7 @@ class Robot:
     modules: tuple[RobotModule, ...]
     key_file: Path | None = None
     master: bytes | None = None
+    calibration_file: Path | None = None
 
     def __post_init__(self) -> None:
         if not 0 <= self.robot_id <= 255:
@@ -153,25 +170,139 @@ def robot_from_dict(data: Any, base: Path | None = None) -> Robot:
         except ValueError as exc:
             raise RobotFileError(f"{where}: {exc}") from exc
         modules.append(RobotModule(parse_mac(mac_text), entry["member"], config))
-    key_file = data.get("key_file")
-    if key_file is not None:
-        key_file = Path(os.path.expanduser(str(key_file)))
-        if not key_file.is_absolute() and base is not None:
-            key_file = base / key_file
+    key_file = _path(data.get("key_file"), base)
+    calibration_file = _path(data.get("calibration"), base)
+    if calibration_file is not None:
+        modules = _calibrated(modules, load_calibration(calibration_file))
     master = data.get("master")
-    return Robot(robot_id, tuple(modules), key_file, None if master is None else parse_mac(master))
+    master_mac = None if master is None else parse_mac(master)
+    return Robot(robot_id, tuple(modules), key_file, master_mac, calibration_file)
+
+
+def _path(value: Any, base: Path | None) -> Path | None:
+    if value is None:
+        return None
+    path = Path(os.path.expanduser(str(value)))
+    return base / path if not path.is_absolute() and base is not None else path
+
+
+def _calibrated(
+    modules: list[RobotModule], calibration: Mapping[str, Mapping[str, float]]
+) -> list[RobotModule]:
+    """The module entries with the calibration file's values added."""
+    by_member = {m.member: m for m in modules}
+    unknown = sorted(set(calibration) - set(by_member))
+    if unknown:
+        raise RobotFileError(
+            f"calibration for members {unknown} that no module drives; members: {list(by_member)}"
+        )
+    out = []
+    for module in modules:
+        values = calibration.get(module.member, {})
+        both = sorted(set(values) & set(module.config))
+        if both:
+            raise RobotFileError(
+                f"module {module.member}: {both} set in both the robot file and the "
+                "calibration file; keep one"
+            )
+        out.append(RobotModule(module.mac, module.member, {**module.config, **values}))
+    return out
+
+
+def read_yaml(path: Path, what: str) -> Any:
+    """The parsed content of YAML or JSON file ``path``; RobotFileError naming it as ``what``
+    ("robot file", "calibration file"...) when it cannot be read or parsed."""
+    try:
+        return yaml.safe_load(path.read_text())
+    except OSError as exc:
+        raise RobotFileError(f"cannot read {what} {path}: {exc.strerror}") from exc
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise RobotFileError(f"{what} {path} is not valid YAML or JSON") from exc
+
+
+def load_calibration(path: str | Path) -> dict[str, dict[str, float]]:
+    """A calibration file's ``members``: member -> {``newtons_per_count``, ``metres_per_count``}."""
+    path = Path(path)
+    data = read_yaml(path, "calibration file")
+    if not isinstance(data, Mapping) or data.get("format") != CALIBRATION_FORMAT:
+        found = data.get("format") if isinstance(data, Mapping) else type(data).__name__
+        raise RobotFileError(
+            f"calibration file {path}: format {str(found)[:40]!r}; expected {CALIBRATION_FORMAT!r}"
+        )
+    unknown = [str(key)[:40] for key in data if key not in ("format", "members")]
+    members = data.get("members", {})
+    if unknown or not isinstance(members, Mapping):
+        raise RobotFileError(
+            f"calibration file {path}: needs `members:` (a mapping) and nothing else "
+            f"besides `format`; found {unknown or type(members).__name__}"
+        )
+    out: dict[str, dict[str, float]] = {}
+    for member, values in members.items():
+        where = f"calibration file {path}, member {str(member)[:40]!r}"
+        if not isinstance(values, Mapping) or not values:
+            raise RobotFileError(f"{where}: give {list(CALIBRATION_KEYS)}")
+        entry = {}
+        for key, value in values.items():
+            if key not in CALIBRATION_KEYS:
+                raise RobotFileError(
+                    f"{where}: unknown key {str(key)[:40]!r}; valid: {list(CALIBRATION_KEYS)}"
+                )
+            number = value if isinstance(value, (int, float)) else None
+            if isinstance(value, bool) or number is None or not 0 < abs(number) < 1:
+                hint = ""
+                if isinstance(value, str) and "e" in value.lower():
+                    hint = " (YAML reads 2e-4 as text: write 2.0e-4)"
+                raise RobotFileError(
+                    f"{where}: {key} must be a nonzero number of magnitude below 1, "
+                    f"got {str(value)[:40]!r}{hint}"
+                )
+            entry[key] = float(number)
+        out[str(member)] = entry
+    return out
+
+
+def load_lengths(path: str | Path) -> dict[str, float]:
+    """A lengths file: a YAML or JSON mapping of member name to length [m]."""
+    path = Path(path)
+    data = read_yaml(path, "lengths file")
+    if not isinstance(data, Mapping) or not data:
+        raise RobotFileError(f"lengths file {path} must map member names to metres, e.g. m03: 1.2")
+    lengths = {}
+    for name, value in data.items():
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not (math.isfinite(value) and value > 0)
+        ):
+            raise RobotFileError(
+                f"lengths file {path}, member {str(name)[:40]!r}: the length must be a "
+                f"positive number of metres, got {str(value)[:40]!r}"
+            )
+        lengths[str(name)] = float(value)
+    return lengths
+
+
+def write_calibration(path: str | Path, members: Mapping[str, Mapping[str, float]]) -> Path:
+    """Write a calibration file (members in the given order); returns its path."""
+    path = Path(path)
+    text = yaml.safe_dump(
+        {
+            "format": CALIBRATION_FORMAT,
+            "members": {
+                m: {k: float(v) for k, v in values.items()} for m, values in members.items()
+            },
+        },
+        sort_keys=False,
+    )
+    path.write_text(text)
+    load_calibration(path)  # what was written reads back
+    return path
 
 
 def load_robot(path: str | Path) -> Robot:
     """Read a robot file (YAML or JSON)."""
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise RobotFileError(f"cannot read robot file {path}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise RobotFileError(f"robot file {path} is not valid YAML: {exc}") from exc
-    return robot_from_dict(data, path.parent)
+    return robot_from_dict(read_yaml(path, "robot file"), path.parent)
 
 
 def read_key(path: str | Path) -> bytes:

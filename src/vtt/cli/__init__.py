@@ -13,12 +13,12 @@ import os
 import sys
 from collections.abc import Sequence
 
-from vtt.cli import calibrate, demo, firmware, fk, info, report, reproduce, sim, statics
+from vtt.cli import calibrate, demo, firmware, fk, info, report, reproduce, robot, sim, statics
 from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
-COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo)
+COMMANDS = (info, statics, fk, sim, firmware, robot, reproduce, report, calibrate, demo)
 
 
 def build_parser() -> argparse.ArgumentParser:
