@@ -50,7 +50,7 @@ def test_status_shows_every_module_joined_with_its_firmware_and_a_measured_link(
         assert 45 <= m.states + m.lost <= 60  # 50 Hz reports for about a second
         assert 0 < m.round_trip_median <= m.round_trip_p95 < 0.2
     assert status.problems() == []
-    assert status.master["radio_rx"] > 0
+    assert status.counters["master.radio_rx"] > 0 and status.counters["rejected_frames"] == 0
     json.dumps(status.to_json(), allow_nan=False)
 
 

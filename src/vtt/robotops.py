@@ -12,10 +12,11 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, Protocol
+from typing import Any
 
+from vtt.core.backend import Backend
+from vtt.core.signals import MemberCommand, Observation
 from vtt.errors import VttError
-from vtt.signals import MemberCommand, Observation
 from vtt.truss.kinematics import lengths_from_positions
 from vtt.truss.model import Truss
 from vtt.truss.parameters import GRAVITY
@@ -34,25 +35,6 @@ MIN_CALIBRATION_CHANGE = 0.2  # the reading must move by this fraction of m g
 
 class BringUpError(VttError, RuntimeError):
     """A bring-up step did not have its effect; the message says what to check."""
-
-
-class ModuleBackend(Protocol):
-    """What bring-up needs of a backend: the hardware bridge and the emulator have it."""
-
-    @property
-    def member_names(self) -> tuple[str, ...]: ...
-
-    def read(self) -> Observation: ...
-
-    def write(self, commands: Mapping[str, MemberCommand]) -> None: ...
-
-    def advance(self, duration: float) -> None: ...
-
-    def tare(self, members: tuple[str, ...] | None = None) -> None: ...
-
-    def zero_length(self, lengths: Mapping[str, float]) -> None: ...
-
-    def link_statistics(self) -> dict[str, Any]: ...
 
 
 def firmware_version_text(version: int | None) -> str:
@@ -99,18 +81,16 @@ class RobotStatus:
     Attributes:
         time: Backend time of the reading [s].
         modules: One :class:`ModuleStatus` per member, in truss order.
-        master: The master's link counters (radio and serial frames, uptime [ms]).
+        counters: The backend's link counters by name (on the robot and the emulator:
+            the master's ``master.*`` radio and serial frames and uptime [ms], the
+            host's ``serial.*`` decoder, ``rejected_frames``, ``unknown_hellos``).
         host_firmware: The firmware version this host ships (``vtt firmware deploy``).
-        rejected_frames: Module frames the host refused (tag, replay, robot id).
-        unknown_hellos: MAC -> hellos from modules that are not in the robot file.
     """
 
     time: float
     modules: tuple[ModuleStatus, ...]
-    master: Mapping[str, int]
+    counters: Mapping[str, int]
     host_firmware: str
-    rejected_frames: int
-    unknown_hellos: Mapping[str, int]
 
     def problems(self) -> list[str]:
         """What needs attention before a controller runs, one line each."""
@@ -126,8 +106,11 @@ class RobotStatus:
                 )
             if m.loss > LOSS_WARNING:
                 lines.append(f"{m.member}: {m.loss:.0%} of its states lost: check its antenna")
-        if self.unknown_hellos:
-            lines.append(f"hellos from MACs not in the robot file: {sorted(self.unknown_hellos)}")
+        if self.counters.get("unknown_hellos"):
+            lines.append(
+                f"{self.counters['unknown_hellos']} hellos from modules not in the robot file "
+                "(another robot's, or a MAC missing from the file)"
+            )
         return lines
 
     def to_json(self) -> dict[str, Any]:
@@ -147,7 +130,7 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def hold(backend: ModuleBackend, seconds: float) -> list[Observation]:
+def hold(backend: Backend, seconds: float) -> list[Observation]:
     """Hold every module for ``seconds``, a hold command each control period; the states
     read after each period."""
     commands = {name: MemberCommand.hold() for name in backend.member_names}
@@ -159,14 +142,14 @@ def hold(backend: ModuleBackend, seconds: float) -> list[Observation]:
     return observations
 
 
-def robot_status(backend: ModuleBackend, seconds: float = STATUS_SECONDS) -> RobotStatus:
+def robot_status(backend: Backend, seconds: float = STATUS_SECONDS) -> RobotStatus:
     """Hold for ``seconds`` (round trips to measure), then read every module and the link."""
     observation = hold(backend, seconds)[-1]
     stats = backend.link_statistics()
     modules = []
     for name in backend.member_names:
         state = observation.modules[name]
-        link = stats["members"][name]
+        link = stats.members[name]
         modules.append(
             ModuleStatus(
                 member=name,
@@ -176,27 +159,25 @@ def robot_status(backend: ModuleBackend, seconds: float = STATUS_SECONDS) -> Rob
                 mode=MODE_NAMES.get(state.mode, str(state.mode)),
                 status=state.status,
                 flags=tuple(status_names(state.status)),
-                firmware=firmware_version_text(link.get("firmware")),
-                boot_count=link.get("boot_count"),
-                states=link["states"],
-                lost=link["lost"],
-                loss=link["loss"],
-                round_trip_median=link["round_trip_median"],
-                round_trip_p95=link["round_trip_p95"],
-                welcomes=link["welcomes"],
+                firmware=firmware_version_text(link.firmware),
+                boot_count=link.boot_count,
+                states=link.states_received,
+                lost=link.states_lost,
+                loss=link.state_loss,
+                round_trip_median=link.round_trip_median,
+                round_trip_p95=link.round_trip_p95,
+                welcomes=link.welcomes,
             )
         )
     return RobotStatus(
         time=observation.time,
         modules=tuple(modules),
-        master=dict(stats.get("master", {})),
+        counters=dict(stats.counters),
         host_firmware=firmware_version_text(FIRMWARE_VERSION),
-        rejected_frames=int(stats.get("rejected_frames", 0)),
-        unknown_hellos=dict(stats.get("unknown_hellos", {})),
     )
 
 
-def _members(backend: ModuleBackend, members: Sequence[str] | None) -> tuple[str, ...]:
+def _members(backend: Backend, members: Sequence[str] | None) -> tuple[str, ...]:
     names = backend.member_names if members is None else tuple(members)
     unknown = [m for m in names if m not in backend.member_names]
     if unknown:
@@ -214,7 +195,7 @@ class Reading:
     target: float
 
 
-def tare(backend: ModuleBackend, members: Sequence[str] | None = None) -> list[Reading]:
+def tare(backend: Backend, members: Sequence[str] | None = None) -> list[Reading]:
     """The present load-cell reading of ``members`` (all by default) becomes 0 N.
 
     Unload the members first (the truss lying down, nothing pressed). Raises
@@ -229,7 +210,7 @@ def tare(backend: ModuleBackend, members: Sequence[str] | None = None) -> list[R
     return readings
 
 
-def zero(backend: ModuleBackend, lengths: Mapping[str, float]) -> list[Reading]:
+def zero(backend: Backend, lengths: Mapping[str, float]) -> list[Reading]:
     """Each member's present tooth count reads as its given length [m].
 
     Raises :class:`BringUpError` when a member does not report its length afterwards.
@@ -292,7 +273,7 @@ class LoadCellCalibration:
 LOADS = {"compression": 1.0, "tension": -1.0}
 
 
-def mean_force(backend: ModuleBackend, member: str, samples: int) -> float:
+def mean_force(backend: Backend, member: str, samples: int) -> float:
     """The member's force averaged over ``samples`` control periods of hold [N]."""
     forces = [o.modules[member].force for o in hold(backend, samples * CONTROL_PERIOD)]
     value = sum(forces) / len(forces)
@@ -302,7 +283,7 @@ def mean_force(backend: ModuleBackend, member: str, samples: int) -> float:
 
 
 def calibrate_load_cell(
-    backend: ModuleBackend,
+    backend: Backend,
     member: str,
     mass: float,
     newtons_per_count: float,

@@ -120,9 +120,8 @@ def cmd_status(args: argparse.Namespace) -> None:
                 f"{m.lost:>4} {_ms(m.round_trip_median):>3}/{_ms(m.round_trip_p95):<3}  "
                 f"{','.join(m.flags) or 'ok'}"
             )
-        counters = ", ".join(f"{k} {v}" for k, v in status.master.items())
-        print(f"master: {counters or 'no link statistics yet'}")
-        print(f"frames refused: {status.rejected_frames}")
+        counters = ", ".join(f"{k} {v}" for k, v in status.counters.items())
+        print(f"link: {counters or 'no counters yet'}")
         for line in problems:
             print(f"problem: {line}")
     if problems:
