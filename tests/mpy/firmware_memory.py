@@ -6,10 +6,12 @@ firmware packages precompiled to ``.mpy`` as ``vtt firmware deploy`` sends them
 (``MPY_LIB_DIR``). Not a ``test_*.py`` file: the generic runner of tests/mpy would load
 the packages as source.
 
-How the heap is measured: the collector is disabled; every member tick (10 ms) the
-rig reads ``gc.mem_alloc()`` and then collects. A sample therefore counts the live
-objects plus everything allocated since the last collection, an upper bound of what
-the heap held at any instant of that tick. The baseline, taken before the firmware is
+How the heap is measured: the WebAssembly port collects only when a call from JavaScript
+returns (ports/webassembly/main.c), so the test is a generator that the runner steps once
+per member tick (10 ms); at the end of each the rig reads ``gc.mem_alloc()`` and asks for a
+collection, which runs as the step returns. A sample therefore counts the live objects plus
+everything allocated during the tick, an upper bound of what the heap held at any instant
+of it. The baseline, taken before the firmware is
 imported, holds only the interpreter, the stand-in hardware modules and this rig's
 code, so the peak minus the baseline is what the firmware itself (and the host side
 of the rig, which is counted too: an over-estimate) needs. Member, master and host
