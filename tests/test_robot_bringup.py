@@ -115,13 +115,23 @@ def test_calibration_from_a_known_weight_finds_the_load_cells_true_scale(tmp_pat
     believed = 1.25 * truth  # the module's scale is 25 % off
     with emulator(module={"newtons_per_count": believed}) as backend:
         robotops.hold(backend, 2.0)  # the twin settles under gravity first
+        polls = []
+
+        def placed():  # someone takes a second to put the weight on
+            polls.append(backend.time)
+            if backend.time - polls[0] < 1.0:
+                return False
+            backend.emulator.add_load(FREE, mass * GRAVITY)
+            return True
+
         result = robotops.calibrate_load_cell(
             backend,
             FREE,
             mass,
             believed,
-            lambda: backend.emulator.add_load(FREE, mass * GRAVITY),
+            placed,
         )
+    assert len(polls) >= 50  # asked every control period while the modules held
     assert result.expected == pytest.approx(mass * GRAVITY)
     assert result.loaded - result.unloaded == pytest.approx(1.25 * mass * GRAVITY, rel=0.02)
     assert result.newtons_per_count == pytest.approx(truth, rel=0.01)
@@ -137,7 +147,7 @@ def test_calibration_from_a_known_weight_finds_the_load_cells_true_scale(tmp_pat
 
 def test_calibration_refuses_a_weight_the_cell_does_not_feel():
     with emulator() as backend, pytest.raises(robotops.BringUpError, match="changed by"):
-        robotops.calibrate_load_cell(backend, FREE, 2.0, 1 / 4380, lambda: None, samples=10)
+        robotops.calibrate_load_cell(backend, FREE, 2.0, 1 / 4380, lambda: True, samples=10)
 
 
 ROBOT_FILE = """\

@@ -287,17 +287,18 @@ def calibrate_load_cell(
     member: str,
     mass: float,
     newtons_per_count: float,
-    place_weight: Callable[[], None],
+    weight_placed: Callable[[], bool],
     load: str = "compression",
     samples: int = CALIBRATION_SAMPLES,
 ) -> LoadCellCalibration:
     """Measure ``member``'s load-cell scale with a known ``mass`` [kg].
 
-    The member unloaded, the mean force is read; ``place_weight()`` returns once the
-    weight loads the member (``load``: resting on it, compression; hanging from it,
-    tension); the mean force is read again. The module reports
-    ``(raw - tare) * newtons_per_count``, so the scale that makes the change equal
-    ``+-mass * g`` is ``newtons_per_count * (+-m g) / (loaded - unloaded)``.
+    The member unloaded, the mean force is read; then the modules hold, and
+    ``weight_placed()`` is asked every control period until it says the weight loads the
+    member (``load``: resting on it, compression; hanging from it, tension), so that the
+    link and the watchdogs stay fed while someone puts it on; the mean force is read again.
+    The module reports ``(raw - tare) * newtons_per_count``, so the scale that makes the
+    change equal ``+-mass * g`` is ``newtons_per_count * (+-m g) / (loaded - unloaded)``.
     """
     (member,) = _members(backend, [member])
     if load not in LOADS:
@@ -308,7 +309,8 @@ def calibrate_load_cell(
         raise BringUpError(f"samples must be at least 1, got {samples}")
     expected = LOADS[load] * mass * GRAVITY
     unloaded = mean_force(backend, member, samples)
-    place_weight()
+    while not weight_placed():
+        hold(backend, CONTROL_PERIOD)
     hold(backend, SETTLE_SECONDS)
     loaded = mean_force(backend, member, samples)
     change = loaded - unloaded

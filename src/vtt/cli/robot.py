@@ -10,6 +10,8 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import textwrap
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
@@ -26,25 +28,36 @@ EMULATOR = "emulator"
 
 @dataclass
 class Target:
-    """An open robot: its backend, its robot file, and how a weight gets onto a member."""
+    """An open robot: its backend, its robot file, and how a weight gets onto a member
+    (``place_weight(member, mass, load)`` gives the ``weight_placed`` poll of
+    :func:`vtt.robotops.calibrate_load_cell`)."""
 
     backend: Any
     robot: Any
-    place_weight: Callable[[str, float, str], Callable[[], None]]
+    place_weight: Callable[[str, float, str], Callable[[], bool]]
 
 
-def _prompt(member: str, mass: float, load: str) -> Callable[[], None]:
+def _prompt(member: str, mass: float, load: str) -> Callable[[], bool]:
+    """Ask the operator to put the weight on; polled while the modules hold."""
     how = "resting on it" if load == "compression" else "hanging from it"
+    answered = threading.Event()
+    closed = threading.Event()
 
-    def place() -> None:
+    def ask() -> None:
         try:
             input(f"put the {mass:g} kg weight on {member} ({how}), then press Enter: ")
         except EOFError:
-            raise VttError(
-                "no answer on standard input; run the calibration in a terminal"
-            ) from None
+            closed.set()
+        answered.set()
 
-    return place
+    threading.Thread(target=ask, daemon=True).start()
+
+    def placed() -> bool:
+        if closed.is_set():
+            raise VttError("no answer on standard input; run the calibration in a terminal")
+        return answered.is_set()
+
+    return placed
 
 
 @contextmanager
@@ -73,9 +86,14 @@ def open_target(args: argparse.Namespace) -> Iterator[Target]:
         )
         robot = Robot(robot.robot_id, modules, master=robot.master)
 
-        def place(member: str, mass: float, load: str) -> Callable[[], None]:
+        def place(member: str, mass: float, load: str) -> Callable[[], bool]:
             sign = 1.0 if load == "compression" else -1.0
-            return lambda: emulated.emulator.add_load(member, sign * mass * GRAVITY)
+
+            def placed() -> bool:
+                emulated.emulator.add_load(member, sign * mass * GRAVITY)
+                return True
+
+            return placed
 
         with emulated:
             yield Target(emulated, robot, place)
@@ -120,8 +138,10 @@ def cmd_status(args: argparse.Namespace) -> None:
                 f"{m.lost:>4} {_ms(m.round_trip_median):>3}/{_ms(m.round_trip_p95):<3}  "
                 f"{','.join(m.flags) or 'ok'}"
             )
-        counters = ", ".join(f"{k} {v}" for k, v in status.counters.items())
-        print(f"link: {counters or 'no counters yet'}")
+        counters = ", ".join(f"{k}\xa0{v}" for k, v in status.counters.items())
+        print(
+            textwrap.fill(f"link: {counters or 'no counters yet'}", 100, subsequent_indent="    ")
+        )
         for line in problems:
             print(f"problem: {line}")
     if problems:
