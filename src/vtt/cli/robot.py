@@ -139,9 +139,8 @@ def cmd_status(args: argparse.Namespace) -> None:
                 f"{','.join(m.flags) or 'ok'}"
             )
         counters = ", ".join(f"{k}\xa0{v}" for k, v in status.counters.items())
-        print(
-            textwrap.fill(f"link: {counters or 'no counters yet'}", 100, subsequent_indent="    ")
-        )
+        wrapped = textwrap.fill(f"link: {counters or 'none yet'}", 100, subsequent_indent="    ")
+        print(wrapped.replace("\xa0", " "))  # the no-break spaces kept names with values
         for line in problems:
             print(f"problem: {line}")
     if problems:
