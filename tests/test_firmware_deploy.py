@@ -2,6 +2,7 @@
 
 import json
 import os
+import shutil
 import stat
 import sys
 from pathlib import Path
@@ -179,3 +180,18 @@ def test_a_board_without_micropython_is_named(robot_file, fake_board):
     fake_board("rst:0x1 (POWERON_RESET),boot:0x13")
     with pytest.raises(BackendError, match="is MicroPython flashed"):
         firmware.deploy(robot_file, "/dev/ttyUSB3", "member", mac="24:0a:c4:00:00:01")
+
+
+def test_cli_deploy_compiles_by_default_and_copies_source_with_the_flag(
+    robot_file, fake_board, capsys
+):
+    from vtt.cli import main
+
+    _log, board = fake_board("1.27.0 6")
+    args = ["firmware", "deploy", str(robot_file), "/dev/ttyUSB3", "--mac", "24:0a:c4:00:00:01"]
+    assert main(args) == 0 and _mpy_headers(board)
+    assert "copied 5 files" in capsys.readouterr().out
+    for entry in board.iterdir():
+        shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+    assert main([*args, "--source"]) == 0
+    assert not _mpy_headers(board) and (board / "vttfw" / "member.py").is_file()
