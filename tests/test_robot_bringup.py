@@ -66,6 +66,19 @@ def test_status_names_a_latched_fault_and_a_rebooted_module():
     assert by_name["m01"].boot_count == 2 and by_name["m01"].welcomes == 2
 
 
+def test_reset_clears_a_fault_whose_cause_is_gone_and_names_one_that_stays():
+    with emulator() as backend:
+        robotops.hold(backend, 0.2)
+        backend.emulator.set_load_cell(FREE, "saturated")
+        robotops.hold(backend, 0.2)
+        with pytest.raises(robotops.BringUpError, match=rf"latched again: {FREE} \['sensor'\]"):
+            robotops.reset_faults(backend)
+        backend.emulator.set_load_cell(FREE, None)
+        resets = robotops.reset_faults(backend, [FREE])
+        assert resets == [robotops.FaultReset(FREE, ("sensor",), ())]
+        assert robotops.robot_status(backend, 0.2).problems() == []
+
+
 def test_tare_makes_a_preloaded_cell_read_zero_and_keeps_its_scale():
     with emulator() as backend:
         backend.emulator.add_load(FREE, 7.0)  # a preload of the assembly
@@ -234,6 +247,8 @@ def test_cli_status_tare_zero_and_calibration_run_against_the_emulator(tmp_path,
     assert len(status["modules"]) == len(TRUSS.member_names) and status["problems"] == []
     assert main(["robot", "tare", "emulator", "--members", "m03,m13"]) == 0
     assert "tared 2 load cells" in capsys.readouterr().out
+    assert main(["robot", "reset-faults", "emulator"]) == 0
+    assert "reset 6 members" in capsys.readouterr().out
     lengths = tmp_path / "lengths.json"
     lengths.write_text(json.dumps({"m01": 1.25, "m03": 1.3}))
     assert main(["robot", "zero", "emulator", "--lengths", str(lengths), "--json"]) == 0

@@ -234,6 +234,42 @@ def _check(readings: list[Reading], tolerance: float, unit: str, hint: str) -> N
         raise BringUpError(f"{shown} (wanted within {tolerance:g} {unit} of the target): {hint}")
 
 
+@dataclass(frozen=True)
+class FaultReset:
+    """A member's latched faults before and after a reset (names of the status bits)."""
+
+    member: str
+    before: tuple[str, ...]
+    after: tuple[str, ...]
+
+
+def reset_faults(backend: Backend, members: Sequence[str] | None = None) -> list[FaultReset]:
+    """Clear the latched faults of ``members`` (all by default); they stay in hold.
+
+    Raises :class:`BringUpError` naming each member whose fault latched again: its cause
+    is still there (an over-force still pressing, a load cell still not answering).
+    """
+    names = _members(backend, members)
+    before = hold(backend, SETTLE_SECONDS)[-1]
+    backend.reset_faults(names)
+    after = hold(backend, SETTLE_SECONDS)[-1]
+    resets = [
+        FaultReset(
+            n,
+            tuple(status_names(before.modules[n].status & STATUS_FAULTS)),
+            tuple(status_names(after.modules[n].status & STATUS_FAULTS)),
+        )
+        for n in names
+    ]
+    again = [f"{r.member} {list(r.after)}" for r in resets if r.after]
+    if again:
+        raise BringUpError(
+            f"faults latched again: {', '.join(again)}; their cause is still there "
+            "(docs/bring-up.md, step 4)"
+        )
+    return resets
+
+
 def lengths_from_pose(truss: Truss, members: Sequence[str]) -> dict[str, float]:
     """Member lengths [m] of a measured pose: ``truss`` with its nodes at the measured
     positions (eq. (1) of the paper); every one of ``members`` must be a member of it."""

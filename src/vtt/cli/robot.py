@@ -1,4 +1,5 @@
-"""``vtt robot status|tare|zero|calibrate-load-cell``: bring a robot up (docs/bring-up.md).
+"""``vtt robot status|tare|reset-faults|zero|calibrate-load-cell``: bring a robot up
+(docs/bring-up.md).
 
 Each command takes a robot file (and ``--port``, the master's serial port) or the word
 ``emulator``: the same firmware and bridge on the digital twin of ``--truss``, for
@@ -158,12 +159,28 @@ def _print_readings(readings: list[Any], unit: str, what: str, as_json: bool) ->
 def cmd_tare(args: argparse.Namespace) -> None:
     from vtt.robotops import tare
 
-    members = None if args.members is None else [m for m in args.members.split(",") if m]
     with open_target(args) as target:
-        readings = tare(target.backend, members)
+        readings = tare(target.backend, _member_list(args.members))
     if not args.json:
         print(f"tared {len(readings)} load cells (force before -> after):")
     _print_readings(readings, "N", "target", args.json)
+
+
+def cmd_reset_faults(args: argparse.Namespace) -> None:
+    from vtt.robotops import reset_faults
+
+    with open_target(args) as target:
+        resets = reset_faults(target.backend, _member_list(args.members))
+    if args.json:
+        _print_json([asdict(r) for r in resets])
+        return
+    print(f"reset {len(resets)} members (latched faults before -> after):")
+    for r in resets:
+        print(f"    {r.member:<8} {','.join(r.before) or 'none'} -> {','.join(r.after) or 'none'}")
+
+
+def _member_list(text: str | None) -> list[str] | None:
+    return None if text is None else [m for m in text.split(",") if m]
 
 
 def cmd_zero(args: argparse.Namespace) -> None:
@@ -237,7 +254,7 @@ def _target_arguments(p: argparse.ArgumentParser) -> None:
 def register(sub: argparse._SubParsersAction) -> None:
     robot = sub.add_parser(
         "robot",
-        help="Bring a robot up: status, tare, zero, load-cell calibration.",
+        help="Bring a robot up: status, tare, fault reset, zero, load-cell calibration.",
         description="Bring a robot up (docs/bring-up.md).",
     )
     robot_sub = robot.add_subparsers(dest="robot_command", required=True, parser_class=Parser)
@@ -251,6 +268,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p = robot_sub.add_parser("tare", help="Unloaded load cells read 0 N from now on.")
     p.set_defaults(func=cmd_tare)
+    _target_arguments(p)
+    p.add_argument("--members", help="comma-separated members (default: all)")
+    p = robot_sub.add_parser(
+        "reset-faults", help="Clear latched faults (once their cause is gone)."
+    )
+    p.set_defaults(func=cmd_reset_faults)
     _target_arguments(p)
     p.add_argument("--members", help="comma-separated members (default: all)")
     p = robot_sub.add_parser("zero", help="The members' counters read the given lengths.")
