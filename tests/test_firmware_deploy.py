@@ -190,7 +190,8 @@ def test_cli_deploy_compiles_by_default_and_copies_source_with_the_flag(
     _log, board = fake_board("1.27.0 6")
     args = ["firmware", "deploy", str(robot_file), "/dev/ttyUSB3", "--mac", "24:0a:c4:00:00:01"]
     assert main(args) == 0 and _mpy_headers(board)
-    assert "copied 5 files" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "compiled to .mpy by MicroPython v1." in out and "copied 5 files" in out
     for entry in board.iterdir():
         shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
     assert main([*args, "--source"]) == 0

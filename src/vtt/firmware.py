@@ -41,6 +41,7 @@ MAIN_PY = "import vttfw.main  # noqa: F401  (starts the module or master program
 __all__ = [
     "BoardInfo",
     "board_info",
+    "compiler_version",
     "deploy",
     "device_files",
     "keygen",
@@ -173,6 +174,19 @@ def precompile(folder: Path, board: BoardInfo) -> list[Path]:
         source.unlink()
         compiled.append(target)
     return compiled
+
+
+def compiler_version() -> str:
+    """What the installed mpy-cross says of itself ("MicroPython v1.27.0 ...; mpy-cross
+    emitting mpy v6.3")."""
+    if importlib.util.find_spec("mpy_cross") is None:
+        raise MissingDependencyError("mpy-cross not found: pip install vtt-robot[hw]")
+    result = subprocess.run(
+        [sys.executable, "-m", "mpy_cross", "--version"], capture_output=True, text=True, timeout=60
+    )
+    return (
+        (result.stdout or result.stderr).strip().splitlines()[0] if result.returncode == 0 else "?"
+    )
 
 
 def _mpremote() -> str:

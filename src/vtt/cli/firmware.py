@@ -17,6 +17,10 @@ def cmd_firmware_deploy(args: argparse.Namespace) -> None:
     from vtt.firmware import deploy
 
     files = deploy(args.robot, args.port, role=args.role, mac=args.mac, precompiled=not args.source)
+    if not args.source:
+        from vtt.firmware import compiler_version
+
+        print(f"compiled to .mpy by {compiler_version()}")
     print(f"copied {len(files)} files to the {args.role} on {args.port}:")
     for name in files:
         print(f"    {name}")
