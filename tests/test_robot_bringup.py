@@ -16,6 +16,7 @@ from vtt.backends.robot import (
     load_robot,
 )
 from vtt.cli import main
+from vtt.errors import BackendError
 from vtt.sim.backend import SimParams
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import Scene
@@ -117,7 +118,7 @@ def test_zero_refuses_unknown_members_and_bad_lengths_files(tmp_path):
         bad.write_text(text)
         with pytest.raises(RobotFileError, match=message):
             load_lengths(bad)
-    with emulator() as backend, pytest.raises(robotops.BringUpError, match="unknown members"):
+    with emulator() as backend, pytest.raises(BackendError, match="unknown members"):
         robotops.zero(backend, {"m99": 1.0})
 
 

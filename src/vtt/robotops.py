@@ -1,4 +1,5 @@
-"""Bringing up a robot: status, load-cell tare, length zero, load-cell calibration.
+"""Bringing up a robot: status, load-cell tare, fault reset, length zero, load-cell
+calibration.
 
 What ``vtt robot`` does, on any backend that talks to member modules (the hardware
 bridge, the emulator), through the backend's public methods only. Every step holds
@@ -177,14 +178,6 @@ def robot_status(backend: Backend, seconds: float = STATUS_SECONDS) -> RobotStat
     )
 
 
-def _members(backend: Backend, members: Sequence[str] | None) -> tuple[str, ...]:
-    names = backend.member_names if members is None else tuple(members)
-    unknown = [m for m in names if m not in backend.member_names]
-    if unknown:
-        raise BringUpError(f"unknown members {unknown}; members: {list(backend.member_names)}")
-    return names
-
-
 @dataclass(frozen=True)
 class Reading:
     """A member's reading before and after a step (tare: force [N]; zero: length [m])."""
@@ -201,7 +194,7 @@ def tare(backend: Backend, members: Sequence[str] | None = None) -> list[Reading
     Unload the members first (the truss lying down, nothing pressed). Raises
     :class:`BringUpError` when a member does not read 0 N afterwards.
     """
-    names = _members(backend, members)
+    names = backend.check_members(members)
     before = hold(backend, SETTLE_SECONDS)[-1]
     backend.tare(names)
     after = hold(backend, SETTLE_SECONDS)[-1]
@@ -215,7 +208,7 @@ def zero(backend: Backend, lengths: Mapping[str, float]) -> list[Reading]:
 
     Raises :class:`BringUpError` when a member does not report its length afterwards.
     """
-    names = _members(backend, list(lengths))
+    names = backend.check_members(list(lengths))
     before = hold(backend, SETTLE_SECONDS)[-1]
     backend.zero_length({n: float(lengths[n]) for n in names})
     after = hold(backend, SETTLE_SECONDS)[-1]
@@ -249,7 +242,7 @@ def reset_faults(backend: Backend, members: Sequence[str] | None = None) -> list
     Raises :class:`BringUpError` naming each member whose fault latched again: its cause
     is still there (an over-force still pressing, a load cell still not answering).
     """
-    names = _members(backend, members)
+    names = backend.check_members(members)
     before = hold(backend, SETTLE_SECONDS)[-1]
     backend.reset_faults(names)
     after = hold(backend, SETTLE_SECONDS)[-1]
@@ -336,7 +329,7 @@ def calibrate_load_cell(
     The module reports ``(raw - tare) * newtons_per_count``, so the scale that makes the
     change equal ``+-mass * g`` is ``newtons_per_count * (+-m g) / (loaded - unloaded)``.
     """
-    (member,) = _members(backend, [member])
+    (member,) = backend.check_members([member])
     if load not in LOADS:
         raise BringUpError(f"load {load!r}; valid: {list(LOADS)}")
     if not (math.isfinite(mass) and mass > 0):
