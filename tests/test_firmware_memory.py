@@ -1,7 +1,8 @@
 """The firmware fits the board: its heap under MicroPython stays below the ESP32's budget.
 
 Runs tests/mpy/firmware_memory.py (member and master firmware, a host, a plant: joining, a
-minute of control, a reboot and a rejoin, ``gc.mem_alloc()`` sampled every member tick)
+minute of control, a reboot of the member and its rejoin, a reboot of the master;
+``gc.mem_alloc()`` sampled every member tick)
 under the MicroPython WebAssembly port, with the packages exactly as
 ``vtt firmware deploy`` sends them: ``.mpy`` files compiled by mpy-cross for the version
 the interpreter reports when asked the same question deploy asks a board.
@@ -78,7 +79,9 @@ def test_the_rig_ran_the_precompiled_firmware_through_every_phase(rig_output):
     rig = _facts(stdout, "rig")
     assert rig["implementation"] == ["micropython", str(board.mpy_version)]
     assert rig["mpy_loaded"] == ["1"]  # every vtt module came from a .mpy file
-    assert rig["boots"] == ["2"] and rig["boot_count"] == ["2"]  # the reboot happened
+    assert rig["boots"] == ["2"] and rig["boot_count"] == ["2"]  # the member rebooted
+    assert rig["master_boots"] == ["2"]  # and the master
+    assert int(rig["states_after_master_reboot"][0]) >= 240  # 5 s at 50 Hz, through it
     assert int(rig["welcomes"][0]) >= 2  # joined, then joined again after the reboot
     assert int(rig["states_in_control"][0]) >= STATES_PER_MINUTE - 5
     assert int(rig["samples"][0]) >= CONTROL_TICKS
@@ -88,7 +91,16 @@ def test_the_rig_ran_the_precompiled_firmware_through_every_phase(rig_output):
 def test_peak_heap_stays_below_the_esp32_budget(rig_output):
     _board, stdout = rig_output
     heap = _facts(stdout, "heap")
-    phases = ("import", "boot", "join", "control", "reboot", "after_reboot")
+    phases = (
+        "import",
+        "boot",
+        "join",
+        "control",
+        "reboot",
+        "after_reboot",
+        "master_reboot",
+        "after_master_reboot",
+    )
     peaks = {phase: int(heap[phase][0]) for phase in phases}
     live = {phase: int(heap[phase][1]) for phase in phases}
     print("\n".join(f"{p:>13}: peak {peaks[p]:6d} B, live {live[p]:6d} B" for p in phases))

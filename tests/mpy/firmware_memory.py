@@ -1,5 +1,6 @@
 """The member and master firmware's heap under MicroPython: joining, a minute of control,
-a reboot and a rejoin, with ``gc.mem_alloc()`` sampled every member tick.
+a reboot of the member and its rejoin, a reboot of the master, with ``gc.mem_alloc()``
+sampled every member tick.
 
 Run by tests/test_firmware_memory.py under the MicroPython WebAssembly port, with the
 firmware packages precompiled to ``.mpy`` as ``vtt firmware deploy`` sends them
@@ -43,6 +44,16 @@ FREE_SPEED = 118.0 / 60.0 * 0.0254  # [m/s] at full PWM
 CONTROL_MS = 60000  # the minute of control
 AFTER_REBOOT_MS = 5000
 HOST_PERIOD_MS = 20  # the host's control period
+PHASES = (
+    "import",
+    "boot",
+    "join",
+    "control",
+    "reboot",
+    "after_reboot",
+    "master_reboot",
+    "after_master_reboot",
+)
 
 
 class Heap:
@@ -147,28 +158,36 @@ class Rig:
             {"role": "member", "robot_id": ROBOT, "member": "m0", "module": config.to_dict()}
         )
         self.chip = machine.HX711Chip(34, 32, TARE)
-        self.serial = Serial()
-        network.mac = MASTER_MAC
-        self.master_board = MasterBoard(
-            machine=machine,
-            espnow=espnow,
-            network=network,
-            clock=Clock(self.now),
-            serial=self.serial,
-        )
-        machine.Pin(0).level = 1  # stop button released
-        self.master = MasterFirmware(self.master_board)
+        self.MasterBoard, self.MasterFirmware = MasterBoard, MasterFirmware
         self.host = p.HostLink(KEY, ROBOT, b"epoch-01")
         self.host_decoder = s.SerialDecoder()
         self.nonces = 0
         self.boots = 0
+        self.master_boots = 0
         self.welcomes = 0
         self.states = 0
         self.commands = 0
         self.forces = []
+        self.boot_master()
         self.boot()
-        self.to_master(s.encode_peers([MODULE_MAC]))
-        self.to_master(s.encode_arm_stop(self.host.stop(p.STOP_HOST_FAILSAFE)))
+
+    def boot_master(self):
+        """Power the master on (again); the host hands it the peers and the armed stop."""
+        self.serial = Serial()
+        network.mac = MASTER_MAC
+        self.master_board = self.MasterBoard(
+            machine=machine,
+            espnow=espnow,
+            network=network,
+            clock=self.Clock(self.now),
+            serial=self.serial,
+        )
+        machine.Pin(0).level = 1  # stop button released
+        self.master = None
+        self.master = self.MasterFirmware(self.master_board)
+        self.master_boots += 1
+        self.to_master(self.s.encode_peers([MODULE_MAC]))
+        self.to_master(self.s.encode_arm_stop(self.host.stop(self.p.STOP_HOST_FAILSAFE)))
 
     def now(self):
         return self.t
@@ -306,11 +325,19 @@ def test_firmware_heap():
     yield from rig.join("reboot")
     yield from rig.control("after_reboot", AFTER_REBOOT_MS)
     lengths.append(rig.member.module.length)
+    rig.boot_master()
+    heap.sample("master_reboot")
+    yield
+    states_before = rig.states
+    yield from rig.control("after_master_reboot", AFTER_REBOOT_MS)
+    states_after_master_reboot = rig.states - states_before
     print("heap: baseline", heap.baseline)
-    for phase in ("import", "boot", "join", "control", "reboot", "after_reboot"):
+    for phase in PHASES:
         print("heap:", phase, heap.peaks[phase], heap.live.get(phase, -1))
     print("rig: samples", heap.samples)
     print("rig: boots", rig.boots)
+    print("rig: master_boots", rig.master_boots)
+    print("rig: states_after_master_reboot", states_after_master_reboot)
     print("rig: welcomes", rig.welcomes)
     print("rig: states_in_control", states_in_control)
     print("rig: commands", rig.commands)
