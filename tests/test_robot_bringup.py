@@ -274,3 +274,32 @@ def test_cli_bring_up_errors_are_one_line(tmp_path, capsys):
     args = ["robot", "calibrate-load-cell", "emulator", "--member", "m13", "--mass", "3"]
     assert main(args) == 2
     assert "names no calibration file" in capsys.readouterr().err
+
+
+def test_the_operator_prompt_is_polled_and_a_closed_input_is_an_error(monkeypatch):
+    import time
+
+    from vtt.cli import robot as robot_cli
+    from vtt.errors import VttError
+
+    asked = []
+    monkeypatch.setattr("builtins.input", lambda text: (asked.append(text), time.sleep(0.2)))
+    placed = robot_cli._prompt("m03", 2.0, "tension")
+    assert placed() is False  # the operator has not pressed Enter yet
+    deadline = time.monotonic() + 5.0
+    while not placed() and time.monotonic() < deadline:
+        time.sleep(0.01)
+    assert placed() and asked == [
+        "put the 2 kg weight on m03 (hanging from it), then press Enter: "
+    ]
+
+    def closed(text):
+        raise EOFError
+
+    monkeypatch.setattr("builtins.input", closed)
+    placed = robot_cli._prompt("m03", 2.0, "compression")
+    deadline = time.monotonic() + 5.0
+    with pytest.raises(VttError, match="no answer on standard input"):
+        while time.monotonic() < deadline:
+            placed()
+            time.sleep(0.01)
