@@ -86,6 +86,14 @@ class RecordingError(VttError, ValueError):
     recording cannot be read."""
 
 
+class MessageError(VttError, ValueError):
+    """A ROS 2 message definition, value or CDR buffer is invalid (the message names the field)."""
+
+
+class LogFileError(VttError, ValueError):
+    """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 
