@@ -31,7 +31,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("control", ("vtt.control",)),
     ("core", ("vtt.core",)),
     ("backends", ("vtt.sim", "vtt.backends", "vtt.firmware")),
-    ("tasks & experiments", ("vtt.experiments", "vtt.tasks")),
+    ("tasks & experiments", ("vtt.experiments", "vtt.tasks", "vtt.robotops")),
     ("interfaces", ("vtt.cli", "vtt.ros", "vtt.viewer", "vtt")),
 )
 RANK = {name: k for k, (name, _) in enumerate(LAYERS)}
