@@ -26,9 +26,7 @@ right after a collection, -1 where the phase has no ticks), ``heap: baseline BYT
 import gc
 import sys
 
-import espnow
-import machine
-import network
+from vttfw.fake_hw import FakeMachine, FakeRadio, HX711Chip
 
 KEY = b"memory test key, 32 bytes long.."
 ROBOT = 5
@@ -125,10 +123,32 @@ class Serial:
         self.written.extend(data)
 
 
+class Hardware:
+    """The stand-in hardware (vttfw.fake_hw), built before the baseline: each board its own
+    pins and radio, the member's load cell and pulse counter on the plant; the air between
+    the radios is a list the rig hands over."""
+
+    def __init__(self):
+        self.plant = plant = Plant()
+        self.air = []
+        self.member_machine = FakeMachine(
+            encoder=lambda: int((plant.length - REST_LENGTH) / METRES_PER_COUNT)
+        )
+        self.chip = HX711Chip(self.member_machine, 34, 32, source=plant.raw_load)
+        self.member_radio = FakeRadio(MODULE_MAC, self.transmit)
+        self.master_machine = FakeMachine()
+        self.master_radio = FakeRadio(MASTER_MAC, self.transmit)
+
+    def transmit(self, sender, to, frame):
+        """ESP-NOW: every frame sent is in the air until the rig hands it over."""
+        self.air.append((sender, frame))
+        return True
+
+
 class Rig:
     """Master, member, plant and host on one millisecond clock."""
 
-    def __init__(self, heap):
+    def __init__(self, heap, hardware):
         self.heap = heap
         from vttfw.hw import Clock, MasterBoard, MemberBoard
         from vttfw.master import MasterFirmware
@@ -142,22 +162,14 @@ class Rig:
         self.modes = (MODE_HOLD, MODE_FORCE, MODE_LENGTH)
         self.Clock, self.MemberBoard, self.MemberFirmware = Clock, MemberBoard, MemberFirmware
         self.t = 0
-        self.plant = Plant()
-        plant = self.plant
-
-        class Encoder:  # the ESP32's pulse counter, on the plant's length
-            def __init__(self, unit, phase_a, phase_b, phases=4):
-                pass
-
-            def value(self):
-                return int((plant.length - REST_LENGTH) / METRES_PER_COUNT)
-
-        machine.Encoder = Encoder
+        self.plant = hardware.plant
+        self.air = hardware.air
+        self.member_machine, self.member_radio = hardware.member_machine, hardware.member_radio
+        self.master_machine, self.master_radio = hardware.master_machine, hardware.master_radio
         config = ModuleConfig(tare_offset=TARE, length_offset=REST_LENGTH, stuck_samples=0)
         self.flash = MemoryFile(
             {"role": "member", "robot_id": ROBOT, "member": "m0", "module": config.to_dict()}
         )
-        self.chip = machine.HX711Chip(34, 32, TARE)
         self.MasterBoard, self.MasterFirmware = MasterBoard, MasterFirmware
         self.host = p.HostLink(KEY, ROBOT, b"epoch-01")
         self.host_decoder = s.SerialDecoder()
@@ -174,15 +186,15 @@ class Rig:
     def boot_master(self):
         """Power the master on (again); the host hands it the peers and the armed stop."""
         self.serial = Serial()
-        network.mac = MASTER_MAC
+        del self.master_radio.inbox[:]
         self.master_board = self.MasterBoard(
-            machine=machine,
-            espnow=espnow,
-            network=network,
+            machine=self.master_machine,
+            espnow=self.master_radio.espnow,
+            network=self.master_radio.network,
             clock=self.Clock(self.now),
             serial=self.serial,
         )
-        machine.Pin(0).level = 1  # stop button released
+        self.master_machine.Pin(0).level = 1  # stop button released
         self.master = None
         self.master = self.MasterFirmware(self.master_board)
         self.master_boots += 1
@@ -198,11 +210,11 @@ class Rig:
 
     def boot(self):
         """Power the member on (again): a new program over the same flash."""
-        network.mac = MODULE_MAC
+        del self.member_radio.inbox[:]
         board = self.MemberBoard(
-            machine=machine,
-            espnow=espnow,
-            network=network,
+            machine=self.member_machine,
+            espnow=self.member_radio.espnow,
+            network=self.member_radio.network,
             clock=self.Clock(self.now),
             random=self.random,
         )
@@ -241,18 +253,18 @@ class Rig:
             self.radio(self.host.command([(SLOT,) + command]), s.BROADCAST_MAC)
             self.commands += 1
 
+    def hand_over(self, receiver):
+        for sender, frame in self.air:
+            receiver.deliver(sender, frame)
+        del self.air[:]
+
     def millisecond(self, command):
         """One millisecond of everything: master, member, plant, and the host's period."""
         self.t += 1
         self.master.poll()
-        for _sender, _to, frame in espnow.sent:
-            self.member_board.radio.espnow.deliver(MASTER_MAC, frame)
-        espnow.clear()
-        self.chip.raw = self.plant.raw_load()
+        self.hand_over(self.member_radio)
         self.member.poll()
-        for _sender, _to, frame in espnow.sent:
-            self.master_board.radio.espnow.deliver(MODULE_MAC, frame)
-        espnow.clear()
+        self.hand_over(self.master_radio)
         motor = self.member_board.motor
         sign = 1.0 if motor.direction.value() else -1.0
         self.plant.pwm = sign * motor.pwm.duty_u16() / 65535.0
@@ -302,6 +314,7 @@ class Rig:
 
 
 def test_firmware_heap():
+    hardware = Hardware()
     gc.collect()
     yield
     heap = Heap(gc.mem_alloc())
@@ -311,7 +324,7 @@ def test_firmware_heap():
 
     heap.sample("import")
     yield
-    rig = Rig(heap)
+    rig = Rig(heap, hardware)
     heap.sample("boot")
     yield
     yield from rig.join("join")
