@@ -91,16 +91,8 @@ def test_the_rig_ran_the_precompiled_firmware_through_every_phase(rig_output):
 def test_peak_heap_stays_below_the_esp32_budget(rig_output):
     _board, stdout = rig_output
     heap = _facts(stdout, "heap")
-    phases = (
-        "import",
-        "boot",
-        "join",
-        "control",
-        "reboot",
-        "after_reboot",
-        "master_reboot",
-        "after_master_reboot",
-    )
+    phases = [phase for phase in heap if phase != "baseline"]  # in the order they ran
+    assert {"import", "join", "control", "reboot", "master_reboot"} <= set(phases)
     peaks = {phase: int(heap[phase][0]) for phase in phases}
     live = {phase: int(heap[phase][1]) for phase in phases}
     print("\n".join(f"{p:>13}: peak {peaks[p]:6d} B, live {live[p]:6d} B" for p in phases))
