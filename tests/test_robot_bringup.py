@@ -113,7 +113,7 @@ def test_zero_refuses_unknown_members_and_bad_lengths_files(tmp_path):
         ("m03: -1.0\n", "member 'm03': the length must be a positive number"),
         ("m03: [1, 2]\n", "positive number"),
         ("- 1.2\n", "must map member names to metres"),
-        ("m03: 1.2\n\t: x", "not valid YAML"),
+        ("m03: 1.2\n\t: x", "cannot parse lengths file .* as YAML"),
     ]:
         bad.write_text(text)
         with pytest.raises(RobotFileError, match=message):

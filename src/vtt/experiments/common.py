@@ -24,16 +24,18 @@ and are the same for every experiment: no per-experiment tuning.
 from __future__ import annotations
 
 import importlib
-import json
+import math
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
 
 from vtt.core.backend import Backend
+from vtt.core.recorder import Recording
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
+from vtt.files import load_file
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP, Scene
 from vtt.truss.model import Truss
@@ -63,8 +65,46 @@ RESULTS_FORMAT = "vtt-results/1"
 SIM = BackendFactory("sim")
 
 
+def plain(value: Any) -> Any:
+    """``value`` as JSON-able data: records by their ``to_json``, mappings as dicts, tuples
+    and lists as lists, numpy arrays and numbers as Python ones."""
+    if isinstance(value, JsonRecord):
+        return value.to_json()
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if hasattr(value, "tolist"):  # numpy arrays and scalars
+        return value.tolist()
+    return value
+
+
+class JsonRecord:
+    """A dataclass of the experiments (a spec, metrics, a summary cell) that writes itself
+    as JSON-able data: its fields in order, through :func:`plain`. The one ``to_json``."""
+
+    def to_json(self) -> dict[str, Any]:
+        assert is_dataclass(self)
+        return {f.name: plain(getattr(self, f.name)) for f in fields(self)}
+
+
 @dataclass(frozen=True)
-class TrialSpec:
+class TrialParams(JsonRecord):
+    """Base of an experiment's typed trial parameters (the ``PARAMS`` class of its module):
+    plain values, so a spec stays picklable and JSON-able."""
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TrialParams:
+        """The parameters from their JSON form; unknown fields are refused, naming them."""
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ExperimentError(f"unknown {cls.__name__} fields {unknown}; valid: {known}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class TrialSpec(JsonRecord):
     """One trial: picklable, it crosses process boundaries.
 
     Attributes:
@@ -73,17 +113,20 @@ class TrialSpec:
             saved run's path under ``runs/<experiment>/``.
         controller: "paper", "decoupled", "vtt-plus", "length", or "" (no controller).
         seed: Seed of every random process of the trial (sensors, radio).
-        params: Experiment-specific settings (JSON-able: trajectory, target force, axis...).
+        params: The experiment's typed parameters (its module's ``PARAMS``: trajectory,
+            target force, axis...); given as a mapping, they are read into that class.
     """
 
     experiment: str
     name: str
     controller: str
     seed: int
-    params: Mapping[str, Any] = field(default_factory=dict)
+    params: Any = field(default_factory=dict)
 
-    def to_json(self) -> dict[str, Any]:
-        return {**asdict(self), "params": dict(self.params)}
+    def __post_init__(self) -> None:
+        if isinstance(self.params, Mapping):
+            kind = experiment_module(self.experiment).PARAMS
+            object.__setattr__(self, "params", kind.from_json(self.params))
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrialSpec:
@@ -131,7 +174,7 @@ class TrialResult:
 
 
 @dataclass(frozen=True)
-class Agreement:
+class Agreement(JsonRecord):
     """One of the paper's numbers or claims beside ours.
 
     Attributes:
@@ -151,9 +194,6 @@ class Agreement:
         if self.agrees is None:
             return "not measured"
         return "agrees" if self.agrees else "**disagrees**"
-
-    def to_json(self) -> dict[str, Any]:
-        return asdict(self)
 
 
 @dataclass(frozen=True)
@@ -307,10 +347,7 @@ def load_calibration(path: Path = CALIBRATION_FILE) -> dict[str, Any] | None:
     """The calibration record (``vtt calibrate``'s output), or None if there is none."""
     if not path.exists():
         return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ExperimentError(f"cannot read the calibration {path}: {exc}") from exc
+    return load_file(path, ExperimentError, "calibration", fmt="json")
 
 
 def calibrated_params(path: Path = CALIBRATION_FILE) -> TwinParams:
@@ -368,6 +405,30 @@ def snapshot_path(spec: TrialSpec) -> Path:
     """Where a trial's snapshot physics states go, relative to the output directory."""
     path = recording_path(spec)
     return path.with_name(path.stem + "_snapshots.npy")
+
+
+def saved_result(
+    spec: TrialSpec, recording: Recording, metrics: Mapping[str, Any], out_dir: Path,
+    failure: str | None,
+) -> TrialResult:  # fmt: skip
+    """Save ``recording`` where ``spec``'s run goes under ``out_dir``; its result, with the
+    metrics' NaN and infinities as None (strict JSON)."""
+    path = recording_path(spec)
+    recording.save(Path(out_dir) / path)
+    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+
+
+def finite_or_none(value: Any) -> Any:
+    """NaN and infinities as None, so that the results are strict JSON."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def summary_agreement(summary: Mapping[str, Any]) -> AgreementSection:
+    """An experiment's ``agreement`` hook from the rows its summary keeps under
+    ``"agreement"`` ({claim, paper, ours, agrees} each)."""
+    return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))
 
 
 def trial_metadata(spec: TrialSpec, sim: SimParams) -> dict[str, Any]:

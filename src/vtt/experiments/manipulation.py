@@ -53,6 +53,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,8 @@ from vtt.experiments import plots
 from vtt.experiments.common import (
     Agreement,
     AgreementSection,
+    JsonRecord,
+    TrialParams,
     TrialResult,
     TrialSpec,
     scene_options,
@@ -83,7 +86,7 @@ from vtt.experiments.grasp_trial import (
     grasp_trial_runner,
     rmse,
 )
-from vtt.experiments.markdown import fmt, ratio, verdict
+from vtt.experiments.markdown import fmt, ratio, section, table, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, WOODEN_CUBE_MASS, WOODEN_CUBE_SIZE, Box, Scene, wooden_cube
 from vtt.truss.library import GRASP_NODES, configuration
@@ -220,7 +223,53 @@ class TrialReference:
         return Reference(positions, forces, {n: velocity for n in positions})
 
 
+@dataclass(frozen=True)
+class GraspParams(TrialParams):
+    """A grasp trial: the paper's ``trajectory`` (a name of ``PAPER_TRAJECTORIES``) and the
+    seconds of it to run, ``motion_time`` (None: the whole trajectory)."""
+
+    trajectory: str
+    motion_time: float | None = None
+
+
+PARAMS = GraspParams
+
+
 # --- metrics -----------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class GraspMetrics(JsonRecord):
+    """The metrics of one grasp trial (see the module docstring).
+
+    Attributes:
+        rmse_x, rmse_y, rmse_z: The grasp midpoint (forward kinematics) against the centre
+            reference over the motion [m].
+        rmse_force: The grasp force (load cells, eq. 4) against 60 N over the motion [N].
+        cube_rmse_x, cube_rmse_y, cube_rmse_z: The true cube against the reference [m].
+        max_slip: Largest distance of the true cube from the true grasp midpoint [m].
+        held: The cube stayed in the grasp and off the ground throughout.
+        saturated_fraction: Fraction of the motion's ticks with a member at its force limit.
+        faults: Latched fault bits the modules raised (names).
+        status_bits: Every status bit the modules raised (names).
+        invalid_ticks: Ticks whose input the controller rejected.
+        motion_time: Time of the motion measured [s].
+    """
+
+    rmse_x: float
+    rmse_y: float
+    rmse_z: float
+    rmse_force: float
+    cube_rmse_x: float
+    cube_rmse_y: float
+    cube_rmse_z: float
+    max_slip: float
+    held: bool
+    saturated_fraction: float
+    faults: tuple[str, ...]
+    status_bits: tuple[str, ...]
+    invalid_ticks: int
+    motion_time: float
+
+
 def trial_metrics(
     signals: Mapping[str, np.ndarray],
     reference: np.ndarray,
@@ -228,7 +277,7 @@ def trial_metrics(
     axis: np.ndarray,
     mask: np.ndarray,
     ground: float,
-) -> dict[str, Any]:
+) -> GraspMetrics:
     """The metrics of one trial from its recorded signals (see the module docstring).
 
     ``reference``: centre reference per tick [m], (T, 3); ``nodes``: the grasp
@@ -249,22 +298,22 @@ def trial_metrics(
     slip = np.linalg.norm(cube - true_mid, axis=1)[mask]
     off_ground = cube[mask, 2] - 0.5 * WOODEN_CUBE_SIZE > ground + GROUND_CLEARANCE
     status = np.bitwise_or.reduce(signals["status"].astype(np.int64), axis=None)
-    return {
-        "rmse_x": float(pos[0]),
-        "rmse_y": float(pos[1]),
-        "rmse_z": float(pos[2]),
-        "rmse_force": float(rmse(force[measured] - GRASP_FORCE)),
-        "cube_rmse_x": float(true[0]),
-        "cube_rmse_y": float(true[1]),
-        "cube_rmse_z": float(true[2]),
-        "max_slip": float(slip.max()) if slip.size else math.nan,
-        "held": bool(slip.size and slip.max() <= HELD_DISTANCE and off_ground.all()),
-        "saturated_fraction": float(np.mean(signals["saturated"][mask].any(axis=1))),
-        "faults": status_names(int(status) & STATUS_FAULTS),
-        "status_bits": status_names(int(status)),
-        "invalid_ticks": int(np.count_nonzero(~signals["cmd_valid"].astype(bool))),
-        "motion_time": float(np.count_nonzero(mask) * CONTROL_PERIOD),
-    }
+    return GraspMetrics(
+        rmse_x=float(pos[0]),
+        rmse_y=float(pos[1]),
+        rmse_z=float(pos[2]),
+        rmse_force=float(rmse(force[measured] - GRASP_FORCE)),
+        cube_rmse_x=float(true[0]),
+        cube_rmse_y=float(true[1]),
+        cube_rmse_z=float(true[2]),
+        max_slip=float(slip.max()) if slip.size else math.nan,
+        held=bool(slip.size and slip.max() <= HELD_DISTANCE and off_ground.all()),
+        saturated_fraction=float(np.mean(signals["saturated"][mask].any(axis=1))),
+        faults=tuple(status_names(int(status) & STATUS_FAULTS)),
+        status_bits=tuple(status_names(int(status))),
+        invalid_ticks=int(np.count_nonzero(~signals["cmd_valid"].astype(bool))),
+        motion_time=float(np.count_nonzero(mask) * CONTROL_PERIOD),
+    )
 
 
 # --- the experiment's interface ----------------------------------------------------------------
@@ -278,9 +327,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
             if controller not in CONTROLLERS:
                 continue
             for seed in seeds:
-                params: dict[str, Any] = {"trajectory": trajectory}
-                if quick:
-                    params["motion_time"] = QUICK_MOTION_TIME
+                params = GraspParams(trajectory, QUICK_MOTION_TIME if quick else None)
                 specs.append(
                     TrialSpec(
                         NAME, f"{trajectory}/{controller}/seed{seed}", controller, seed, params
@@ -291,9 +338,9 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a grasp trial [s] (for scheduling and the time-left estimate)."""
-    motion = spec.params.get("motion_time")
+    motion = spec.params.motion_time
     if motion is None:
-        motion = paper_trajectory(spec.params["trajectory"], (0.0, 0.0, 0.0)).duration
+        motion = paper_trajectory(spec.params.trajectory, (0.0, 0.0, 0.0)).duration
     return ForceRamp(GRASP_FORCE, rate=GRASP_RAMP_RATE).duration + SETTLE_TIME + float(motion)
 
 
@@ -308,13 +355,14 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     a, b = truss.node_index(nodes[0]), truss.node_index(nodes[1])
     axis = grasp_axis(P[a], P[b])
     mass = carried_mass(spec.controller, WOODEN_CUBE_MASS)
-    grasp = grasp_reference(spec.params["trajectory"], 0.5 * (P[a] + P[b]), axis, mass)
-    motion_time = float(spec.params.get("motion_time", grasp.center.duration))
+    params = spec.params
+    grasp = grasp_reference(params.trajectory, 0.5 * (P[a] + P[b]), axis, mass)
+    motion_time = grasp.center.duration if params.motion_time is None else params.motion_time
     reference = TrialReference(grasp, motion_time)
     snapshot = (
         spec.seed == SEEDS[0]
-        and spec.params["trajectory"] in SNAPSHOT_TRAJECTORIES
-        and "motion_time" not in spec.params  # a shortened run is no Fig. 14
+        and params.trajectory in SNAPSHOT_TRAJECTORIES
+        and params.motion_time is None  # a shortened run is no Fig. 14
     )
     start = reference.motion_start
     return GraspTrial(
@@ -333,7 +381,7 @@ def grasp_trial(spec: TrialSpec, sim: SimParams | None = None) -> GraspTrial:
     )
 
 
-def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
+def outcome_metrics(outcome: GraspOutcome) -> GraspMetrics:
     """The trial's metrics (:func:`trial_metrics` over the motion); a dropped cube is not held."""
     trial = outcome.trial
     reference = trial.reference
@@ -346,18 +394,18 @@ def outcome_metrics(outcome: GraspOutcome) -> dict[str, Any]:
         signals, reference.center(t), trial.grasp_indices, trial.axis, mask, ground
     )
     if outcome.dropped_at is not None:
-        values["held"] = False
+        return replace(values, held=False)
     return values
 
 
-def outcome_failure(values: dict[str, Any], outcome: GraspOutcome) -> str | None:
+def outcome_failure(values: GraspMetrics, outcome: GraspOutcome) -> str | None:
     """Dropped, not held, or a module fault; None for a good trial."""
     if outcome.dropped_at is not None:
         return f"dropped: the cube left the grasp at t = {outcome.dropped_at:.1f} s"
-    if not values["held"]:
-        return f"cube not held: slipped {values['max_slip'] * 100:.1f} cm from the grasp"
-    if values["faults"]:
-        return f"module faults: {', '.join(values['faults'])}"
+    if not values.held:
+        return f"cube not held: slipped {values.max_slip * 100:.1f} cm from the grasp"
+    if values.faults:
+        return f"module faults: {', '.join(values.faults)}"
     return None
 
 
@@ -382,9 +430,7 @@ def summarize(results: list[TrialResult]) -> dict:
     for r in results:
         if r.spec.experiment != NAME:
             continue
-        cells.setdefault(r.spec.controller, {}).setdefault(r.spec.params["trajectory"], []).append(
-            r
-        )
+        cells.setdefault(r.spec.controller, {}).setdefault(r.spec.params.trajectory, []).append(r)
     out: dict[str, Any] = {}
     for controller, by_trajectory in cells.items():
         out[controller] = {}
@@ -485,24 +531,17 @@ def _cell(ours: float, paper: float, digits: int) -> str:
     return f"{paper:.{digits}f} / {ours:.{digits}f} (×{ours / paper:.2f})"
 
 
-def table(summary: Mapping[str, Any], controller: str, trajectories: Sequence[str]) -> str:
+def rmse_table(summary: Mapping[str, Any], controller: str, trajectories: Sequence[str]) -> str:
     """A Markdown table of paper / ours (ours ÷ paper) per trajectory for ``controller``."""
-    rows = [
-        "| trajectory | x [m] | y [m] | z [m] | F [N] | held |",
-        "|---|---|---|---|---|---|",
-    ]
     cells = summary.get(controller, {})
-    for trajectory in trajectories:
-        if trajectory not in cells:
-            continue
+    rows = []
+    for trajectory in (t for t in trajectories if t in cells):
         c = cells[trajectory]
         held = "yes" if c["held"] else f"**no** ({c['held_trials']}/{c['trials']})"
-        rows.append(
-            f"| {trajectory.replace('_', ' ')} | "
-            + " | ".join(_cell(c[m], c["paper"][m], 2 if m == "rmse_force" else 4) for m in METRICS)
-            + f" | {held} |"
-        )
-    return "\n".join(rows)
+        values = [_cell(c[m], c["paper"][m], 2 if m == "rmse_force" else 4) for m in METRICS]
+        rows.append([trajectory.replace("_", " "), *values, held])
+    header = ["trajectory", "x [m]", "y [m]", "z [m]", "F [N]", "held"]
+    return "\n".join(table(header, rows))
 
 
 def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
@@ -525,7 +564,7 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
         parts += ["", f"### Controller `{controller}`"]
         for caption, names in (("Table 1 (lines)", LINES), ("Table 2 (circles)", CIRCLES)):
             if any(t in summary[controller] for t in names):
-                parts += ["", f"{caption}:", "", table(summary, controller, names)]
+                parts += ["", f"{caption}:", "", rmse_table(summary, controller, names)]
         short = [
             f"{t.replace('_', ' ')} {c['motion_time']:.0f} s"
             for t, c in summary[controller].items()
@@ -553,19 +592,17 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
             "",
             "Aim: halve the 3-D position RMSE and the force RMSE on every trajectory, cube held.",
             "",
-            "| trajectory | position RMSE ratio | force RMSE ratio | x | y | z | aim met |",
-            "|---|---|---|---|---|---|---|",
         ]
-        for trajectory, c in comparison.items():
-            ax = c["axis_ratios"]
-            parts.append(
-                f"| {trajectory.replace('_', ' ')} | {c['position_ratio']:.2f} | "
-                f"{c['force_ratio']:.2f} | {ax['rmse_x']:.2f} | {ax['rmse_y']:.2f} | "
-                f"{ax['rmse_z']:.2f} | {'yes' if c['halved'] else '**no**'} |"
-            )
-    for caption, path in figures:
-        parts += ["", f"![{caption}]({Path(path).as_posix()})", "", f"*{caption}*"]
-    return "\n".join(parts) + "\n"
+        rows = [
+            [trajectory.replace("_", " "), fmt(c["position_ratio"], 2), fmt(c["force_ratio"], 2),
+             *(fmt(c["axis_ratios"][m], 2) for m in ("rmse_x", "rmse_y", "rmse_z")),
+             "yes" if c["halved"] else "**no**"]
+            for trajectory, c in comparison.items()
+        ]  # fmt: skip
+        header = ["trajectory", "position RMSE ratio", "force RMSE ratio", "x", "y", "z",
+                  "aim met"]  # fmt: skip
+        parts += table(header, rows)
+    return section(parts, figures)
 
 
 def _by_controller(summary: Mapping[str, Any]) -> dict[str, Mapping[str, Any]]:
