@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -79,3 +81,35 @@ def test_the_carry_task_plans_two_steps_over_a_metre_within_the_limits():
     for check in plan.checks:
         assert check.force_ratio <= geometry.limits.force_margin + 1e-3
         assert check.min_clearance >= 0.0
+
+
+def test_the_report_page_has_its_files_and_the_plan_shows_the_twins_path(tmp_path):
+    from PIL import Image
+
+    from vtt.cli import main
+    from vtt.core.runlog import read_log
+    from vtt.truss.support import centre_of_mass
+
+    out = tmp_path / "report"
+    # 30 s: phase 1 of the first step moves the centre of mass about 0.4 m
+    assert main(["run", "octahedron_roll", "--duration", "30", "--report", str(out)]) == 0
+    page = (out / "index.html").read_text(encoding="utf-8")
+    for name in ("plan.png", "step_1.png", "step_2.png", "run.mp4", "run.mcap"):
+        assert (out / name).stat().st_size > 0, name
+    for name in ("plan.png", "step_1.png", "step_2.png", "run.mp4"):
+        assert name in page, name
+    # the centre of mass of the twin, from its logged true node positions
+    truss = task_truss(find_task("octahedron_roll"))
+    positions = read_log(out / "run.mcap").signals["true_node_positions"]
+    dx, dy = centre_of_mass(truss, positions[-1])[:2] - centre_of_mass(truss, positions[0])[:2]
+    assert math.hypot(dx, dy) > 0.2
+    # the plan is drawn with equal axes: the twin's path (its only pure red) spans the
+    # pixels in the proportion and the direction the centre of mass moved (rows downward)
+    rgb = np.asarray(Image.open(out / "plan.png").convert("RGB")).astype(int)
+    red = (rgb[..., 0] - rgb[..., 1] > 60) & (rgb[..., 0] - rgb[..., 2] > 60)
+    top = int(0.3 * red.shape[0])  # the legend's sample line sits in the top corner
+    rows, cols = np.nonzero(red[top:])
+    assert rows.size > 50
+    width, height = np.ptp(cols), np.ptp(rows)
+    assert width > 20 and height / width == pytest.approx(abs(dy / dx), rel=0.3)
+    assert np.sign(np.corrcoef(cols, rows)[0, 1]) == -np.sign(dx * dy)
