@@ -2,6 +2,13 @@
 
 MicroPython-compatible: plain classes and functions, only ``math``.
 
+The loop's state is one flat list of floats (the ``L_*`` indices below) and its
+logic is plain functions over it (:func:`loop_set_mode`, :func:`loop_step`): on
+the ESP32 MicroPython runs them on a list, on the host the digital twin compiles
+the very same functions (numba) and runs them on rows of an array. Flags are
+floats (0.0 / 1.0), "no value yet" is a flag, never None. :class:`MemberLoop`
+wraps one such list for the firmware and the tests.
+
 Sign conventions (DESIGN.md): force ``lambda > 0`` is compression (the member
 pushes its nodes apart); ``pwm > 0`` extends the actuator. Extending a member
 that pushes against its nodes raises its compression, so both loops have
@@ -30,7 +37,6 @@ from vttmod.modes import (
     MODE_FORCE,
     MODE_HOLD,
     MODE_LENGTH,
-    MODE_NAMES,
     MODE_PWM,
     STATUS_LIMIT_GUARD,
     STATUS_REJECTED,
@@ -212,6 +218,215 @@ def bumpless_i_term(u_last, error, kp, pwm_max, dead_zone_pwm=0.0, dead_zone_ban
     return clamp(target - kp * error, -pwm_max, pwm_max)
 
 
+# --- The loop's flat state: index of each value in the list of floats. ----------------------
+L_FORCE_KP = 0  # [PWM/N]
+L_FORCE_KI = 1  # [PWM/(N s)]
+L_LENGTH_KP = 2  # [PWM/m]
+L_LENGTH_KI = 3  # [PWM/(m s)]
+L_LENGTH_PWM_MAX = 4  # [PWM]
+L_LENGTH_TOLERANCE = 5  # [m]
+L_DEAD_ZONE_PWM = 6  # [PWM]
+L_DEAD_ZONE_BAND = 7  # [N]
+L_L_MIN = 8  # length-limit guard [m]
+L_L_MAX = 9  # [m]
+L_MODE = 10  # MODE_*
+L_FORCE_SETPOINT = 11  # [N]
+L_LENGTH_SETPOINT = 12  # [m], valid when L_HAS_LENGTH_SETPOINT is 1
+L_HAS_LENGTH_SETPOINT = 13  # flag
+L_PWM_SETPOINT = 14  # [PWM]
+L_FEEDFORWARD = 15  # [PWM]
+L_PWM = 16  # last output [PWM]
+L_I_TERM = 17  # integrator term of the active loop [PWM]
+L_STATUS = 18  # status bits of the last step
+L_REJECTED = 19  # flag: the last set point was rejected
+L_BUMPLESS = 20  # flag: the next step is the first after a mode switch
+LOOP_SIZE = 21
+
+
+def loop_state(force_kp, force_ki, length_kp, length_ki, length_pwm_max, length_tolerance,
+               dead_zone_pwm, dead_zone_band, l_min, l_max):  # fmt: skip
+    """A new loop's flat state (a list of LOOP_SIZE floats) in HOLD, parameters unchecked."""
+    state = [0.0] * LOOP_SIZE
+    state[L_FORCE_KP] = float(force_kp)
+    state[L_FORCE_KI] = float(force_ki)
+    state[L_LENGTH_KP] = float(length_kp)
+    state[L_LENGTH_KI] = float(length_ki)
+    state[L_LENGTH_PWM_MAX] = float(length_pwm_max)
+    state[L_LENGTH_TOLERANCE] = float(length_tolerance)
+    state[L_DEAD_ZONE_PWM] = float(dead_zone_pwm)
+    state[L_DEAD_ZONE_BAND] = float(dead_zone_band)
+    state[L_L_MIN] = float(l_min)
+    state[L_L_MAX] = float(l_max)
+    state[L_MODE] = float(MODE_HOLD)
+    return state
+
+
+def is_mode(mode):
+    """True for one of the MODE_* numbers (a float that equals one counts)."""
+    return mode == MODE_HOLD or mode == MODE_FORCE or mode == MODE_LENGTH or mode == MODE_PWM
+
+
+def loop_reject(state):
+    state[L_REJECTED] = 1.0
+    state[L_STATUS] = float(int(state[L_STATUS]) | STATUS_REJECTED)
+
+
+def loop_set_mode(state, mode, setpoint, feedforward):
+    """:meth:`MemberLoop.set_mode` on the flat ``state``; numbers in (NaN for garbage)."""
+    if not is_mode(mode):
+        loop_reject(state)
+        return False
+    if not -1.0 <= feedforward <= 1.0:  # NaN included
+        loop_reject(state)
+        return False
+    if mode != MODE_HOLD:
+        if not math.isfinite(setpoint):
+            loop_reject(state)
+            return False
+        if mode == MODE_PWM and not -1.0 <= setpoint <= 1.0:
+            loop_reject(state)
+            return False
+        if mode == MODE_FORCE:
+            state[L_FORCE_SETPOINT] = setpoint
+            state[L_FEEDFORWARD] = feedforward
+        elif mode == MODE_LENGTH:
+            state[L_LENGTH_SETPOINT] = setpoint
+            state[L_HAS_LENGTH_SETPOINT] = 1.0
+        else:
+            state[L_PWM_SETPOINT] = setpoint
+    state[L_REJECTED] = 0.0
+    state[L_STATUS] = float(int(state[L_STATUS]) & ~STATUS_REJECTED)
+    if mode != state[L_MODE]:
+        state[L_MODE] = float(mode)
+        state[L_BUMPLESS] = 1.0
+    return True
+
+
+def loop_step(state, dt, force, length):
+    """:meth:`MemberLoop.step` on the flat ``state``: floats in (NaN for garbage), PWM out."""
+    length_ok = math.isfinite(length)
+    if state[L_HAS_LENGTH_SETPOINT] == 0.0 and length_ok:
+        state[L_LENGTH_SETPOINT] = length
+        state[L_HAS_LENGTH_SETPOINT] = 1.0
+    status = STATUS_REJECTED if state[L_REJECTED] != 0.0 else 0
+    mode = state[L_MODE]
+    u = 0.0
+    if mode != MODE_HOLD:
+        if not length_ok or (mode == MODE_FORCE and not math.isfinite(force)):
+            status |= STATUS_SENSOR
+        else:
+            guard_hi = length >= state[L_L_MAX]
+            guard_lo = length <= state[L_L_MIN]
+            pwm_max = state[L_LENGTH_PWM_MAX] if mode == MODE_LENGTH else 1.0
+            hi = 0.0 if guard_hi else pwm_max
+            lo = 0.0 if guard_lo else -pwm_max
+            if mode == MODE_PWM:
+                demand = state[L_PWM_SETPOINT]
+                u = clamp(demand, lo, hi)
+            elif mode == MODE_FORCE:
+                u, demand = loop_force_step(state, dt, force, lo, hi)
+            else:
+                u, demand = loop_length_step(state, dt, length, lo, hi)
+            if demand > pwm_max or demand < -pwm_max:
+                status |= STATUS_SATURATED
+            if (guard_hi and demand > 0.0) or (guard_lo and demand < 0.0):
+                status |= STATUS_LIMIT_GUARD
+    u = clamp(u, -1.0, 1.0)
+    state[L_PWM] = u
+    state[L_STATUS] = float(status)
+    return u
+
+
+def loop_force_step(state, dt, force, lo, hi):
+    """Force loop (eq. 7 with the host's feed-forward): (u, demand) [PWM]."""
+    error = state[L_FORCE_SETPOINT] - force
+    if error != error or abs(error) > ERROR_MAX:  # overflow of huge values
+        error = clamp(error, -ERROR_MAX, ERROR_MAX)
+    ff = state[L_FEEDFORWARD]
+    kp = state[L_FORCE_KP]
+    dz_pwm = state[L_DEAD_ZONE_PWM]
+    dz_band = state[L_DEAD_ZONE_BAND]
+    if state[L_BUMPLESS] != 0.0:
+        i_term = 0.0
+        if state[L_FORCE_KI] > 0.0:
+            i_term = bumpless_i_term(state[L_PWM] - ff, error, kp, 1.0, dz_pwm, dz_band)
+        state[L_I_TERM] = i_term
+        state[L_BUMPLESS] = 0.0
+        dt = 0.0  # the switch step reproduces the last output exactly
+    # The PI part works inside the limits left after the feed-forward, so its
+    # anti-windup still clamps at the true output limits.
+    u, i_term, demand = pi_step(state[L_I_TERM], error, dt, kp, state[L_FORCE_KI],
+                                lo - ff, hi - ff, 1.0, dz_pwm, dz_band)  # fmt: skip
+    state[L_I_TERM] = i_term
+    return u + ff, demand + ff
+
+
+def loop_length_step(state, dt, length, lo, hi):
+    """Length loop: :func:`pi_step` outside the tolerance band; inside it, no
+    proportional term, and the integrator is bled to zero with time constant
+    LENGTH_BLEED_S, so the motor stops without dithering between counts. (u, demand)."""
+    error = state[L_LENGTH_SETPOINT] - length
+    if error != error or abs(error) > ERROR_MAX:
+        error = clamp(error, -ERROR_MAX, ERROR_MAX)
+    pwm_max = state[L_LENGTH_PWM_MAX]
+    kp = state[L_LENGTH_KP]
+    # The slack keeps an error of exactly one count inside despite rounding (the
+    # ESP32 port of MicroPython computes in single precision).
+    inside = abs(error) <= state[L_LENGTH_TOLERANCE] * (1.0 + 1e-3)
+    if state[L_BUMPLESS] != 0.0:
+        i_term = 0.0
+        if state[L_LENGTH_KI] > 0.0:
+            i_term = bumpless_i_term(state[L_PWM], error, 0.0 if inside else kp, pwm_max)
+        state[L_I_TERM] = i_term
+        state[L_BUMPLESS] = 0.0
+        dt = 0.0
+    if not inside:
+        u, i_term, demand = pi_step(
+            state[L_I_TERM], error, dt, kp, state[L_LENGTH_KI], lo, hi, pwm_max
+        )
+        state[L_I_TERM] = i_term
+        return u, demand
+    i_term = state[L_I_TERM]
+    demand = i_term
+    u = clamp(demand, lo, hi)
+    if dt > 0.0:
+        i_term -= i_term * min(dt / LENGTH_BLEED_S, 1.0)
+        if abs(i_term) < LENGTH_BLEED_FLOOR:
+            i_term = 0.0
+        state[L_I_TERM] = i_term
+    return u, demand
+
+
+def number(value):
+    """``value`` as a float if it is an int or float (not bool), else NaN: what the flat
+    functions take for "not a number" (an int too large for a float is NaN too)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return NAN
+    try:
+        return float(value)
+    except OverflowError:
+        return NAN
+
+
+def mode_number(mode):
+    """``mode`` for the flat functions: -1 (no mode) for a bool or a non-number."""
+    if isinstance(mode, bool) or not isinstance(mode, (int, float)):
+        return -1
+    return mode
+
+
+def _state_property(index, kind):
+    """An attribute stored in ``self.flat[index]``, read back as ``kind``."""
+
+    def get(self):
+        return kind(self.flat[index])
+
+    def put(self, value):
+        self.flat[index] = float(value)
+
+    return property(get, put)
+
+
 class MemberLoop:
     """The member's control loops and modes (MODE_HOLD, MODE_FORCE, MODE_LENGTH, MODE_PWM).
 
@@ -232,6 +447,10 @@ class MemberLoop:
     negative PWM at or below ``l_min`` (``STATUS_LIMIT_GUARD``); the guarded
     direction counts as saturated for the anti-windup.
 
+    The state lives in ``flat``, a list of floats (the ``L_*`` indices) that
+    :func:`loop_set_mode` and :func:`loop_step` work on; the attributes below
+    read and write it.
+
     Attributes:
         mode: Active mode.
         force_setpoint: Force set point [N].
@@ -243,6 +462,24 @@ class MemberLoop:
         status: Status bits of the last step (plus ``STATUS_REJECTED``, sticky
             until the next accepted command).
     """
+
+    force_kp = _state_property(L_FORCE_KP, float)
+    force_ki = _state_property(L_FORCE_KI, float)
+    length_kp = _state_property(L_LENGTH_KP, float)
+    length_ki = _state_property(L_LENGTH_KI, float)
+    length_pwm_max = _state_property(L_LENGTH_PWM_MAX, float)
+    length_tolerance = _state_property(L_LENGTH_TOLERANCE, float)
+    dead_zone_pwm = _state_property(L_DEAD_ZONE_PWM, float)
+    dead_zone_band = _state_property(L_DEAD_ZONE_BAND, float)
+    l_min = _state_property(L_L_MIN, float)
+    l_max = _state_property(L_L_MAX, float)
+    mode = _state_property(L_MODE, int)
+    force_setpoint = _state_property(L_FORCE_SETPOINT, float)
+    pwm_setpoint = _state_property(L_PWM_SETPOINT, float)
+    feedforward = _state_property(L_FEEDFORWARD, float)
+    pwm = _state_property(L_PWM, float)
+    i_term = _state_property(L_I_TERM, float)
+    status = _state_property(L_STATUS, int)
 
     def __init__(
         self,
@@ -257,10 +494,8 @@ class MemberLoop:
         l_min=-INF,
         l_max=INF,
     ):
-        self.force_kp = FORCE_KP
-        self.force_ki = FORCE_KI
-        self.length_kp = LENGTH_KP
-        self.length_ki = LENGTH_KI
+        defaults = (FORCE_KP, FORCE_KI, LENGTH_KP, LENGTH_KI, LENGTH_PWM_MAX, LENGTH_TOLERANCE_M)
+        self.flat = loop_state(*defaults, DEAD_ZONE_PWM, DEAD_ZONE_BAND_N, -INF, INF)
         if not self.set_gains(force_kp, force_ki, length_kp, length_ki):
             raise ValueError(
                 f"gains must be finite and >= 0, got force ({force_kp!r}, "
@@ -277,22 +512,23 @@ class MemberLoop:
                 raise ValueError(f"{name} must be finite in [{lo!r}, {hi!r}], got {value!r}")
         if not (as_float(l_min) < as_float(l_max)):  # +-inf allowed: no guard
             raise ValueError(f"need l_min < l_max, got {l_min!r}, {l_max!r}")
-        self.length_pwm_max = float(length_pwm_max)
-        self.length_tolerance = float(length_tolerance)
-        self.dead_zone_pwm = float(dead_zone_pwm)
-        self.dead_zone_band = float(dead_zone_band)
-        self.l_min = float(l_min)
-        self.l_max = float(l_max)
-        self.mode = MODE_HOLD
-        self.force_setpoint = 0.0
-        self.length_setpoint = None
-        self.pwm_setpoint = 0.0
-        self.feedforward = 0.0
-        self.pwm = 0.0
-        self.i_term = 0.0
-        self.status = 0
-        self._rejected = False
-        self._bumpless = False
+        self.length_pwm_max = length_pwm_max
+        self.length_tolerance = length_tolerance
+        self.dead_zone_pwm = dead_zone_pwm
+        self.dead_zone_band = dead_zone_band
+        self.l_min = l_min
+        self.l_max = l_max
+
+    @property
+    def length_setpoint(self):
+        flat = self.flat
+        return flat[L_LENGTH_SETPOINT] if flat[L_HAS_LENGTH_SETPOINT] else None
+
+    @length_setpoint.setter
+    def length_setpoint(self, value):
+        has = value is not None
+        self.flat[L_LENGTH_SETPOINT] = float(value) if has else 0.0
+        self.flat[L_HAS_LENGTH_SETPOINT] = 1.0 if has else 0.0
 
     def set_gains(self, force_kp=None, force_ki=None, length_kp=None, length_ki=None):
         """Change gains (None keeps one); all or nothing: a non-finite or negative gain
@@ -300,16 +536,12 @@ class MemberLoop:
         new = (force_kp, force_ki, length_kp, length_ki)
         for gain in new:
             if gain is not None and not (is_finite_number(gain) and gain >= 0.0):
-                self._reject()
+                loop_reject(self.flat)
                 return False
-        if force_kp is not None:
-            self.force_kp = float(force_kp)
-        if force_ki is not None:
-            self.force_ki = float(force_ki)
-        if length_kp is not None:
-            self.length_kp = float(length_kp)
-        if length_ki is not None:
-            self.length_ki = float(length_ki)
+        slots = (L_FORCE_KP, L_FORCE_KI, L_LENGTH_KP, L_LENGTH_KI)
+        for k in range(4):
+            if new[k] is not None:
+                self.flat[slots[k]] = float(new[k])
         return True
 
     def set_mode(self, mode, setpoint=0.0, feedforward=0.0):
@@ -323,37 +555,7 @@ class MemberLoop:
         kept) if the mode is unknown, or the set point is not a finite number, or a
         PWM set point or the feed-forward lies outside [-1, 1].
         """
-        if isinstance(mode, bool) or mode not in MODE_NAMES:
-            self._reject()
-            return False
-        if not (is_finite_number(feedforward) and -1.0 <= feedforward <= 1.0):
-            self._reject()
-            return False
-        if mode != MODE_HOLD:
-            if not is_finite_number(setpoint):
-                self._reject()
-                return False
-            setpoint = float(setpoint)
-            if mode == MODE_PWM and not -1.0 <= setpoint <= 1.0:
-                self._reject()
-                return False
-            if mode == MODE_FORCE:
-                self.force_setpoint = setpoint
-                self.feedforward = float(feedforward)
-            elif mode == MODE_LENGTH:
-                self.length_setpoint = setpoint
-            else:
-                self.pwm_setpoint = setpoint
-        self._rejected = False
-        self.status &= ~STATUS_REJECTED
-        if mode != self.mode:
-            self.mode = mode
-            self._bumpless = True
-        return True
-
-    def _reject(self):
-        self._rejected = True
-        self.status |= STATUS_REJECTED
+        return loop_set_mode(self.flat, mode_number(mode), number(setpoint), number(feedforward))
 
     def step(self, dt, force_n, length_m):
         """Advance one loop period and return the PWM in [-1, 1].
@@ -363,100 +565,4 @@ class MemberLoop:
             force_n: Measured member force [N], positive in compression.
             length_m: Measured member length [m].
         """
-        dt = as_float(dt)
-        force = as_float(force_n)
-        length = as_float(length_m)
-        length_ok = math.isfinite(length)
-        if self.length_setpoint is None and length_ok:
-            self.length_setpoint = length
-        status = STATUS_REJECTED if self._rejected else 0
-        mode = self.mode
-        u = 0.0
-        if mode != MODE_HOLD:
-            if not length_ok or (mode == MODE_FORCE and not math.isfinite(force)):
-                status |= STATUS_SENSOR
-            else:
-                guard_hi = length >= self.l_max
-                guard_lo = length <= self.l_min
-                pwm_max = self.length_pwm_max if mode == MODE_LENGTH else 1.0
-                hi = 0.0 if guard_hi else pwm_max
-                lo = 0.0 if guard_lo else -pwm_max
-                if mode == MODE_PWM:
-                    demand = self.pwm_setpoint
-                    u = clamp(demand, lo, hi)
-                elif mode == MODE_FORCE:
-                    u, demand = self._force_step(dt, force, lo, hi)
-                else:
-                    u, demand = self._length_step(dt, length, lo, hi)
-                if demand > pwm_max or demand < -pwm_max:
-                    status |= STATUS_SATURATED
-                if (guard_hi and demand > 0.0) or (guard_lo and demand < 0.0):
-                    status |= STATUS_LIMIT_GUARD
-        u = clamp(u, -1.0, 1.0)
-        self.pwm = u
-        self.status = status
-        return u
-
-    def _force_step(self, dt, force, lo, hi):
-        error = self.force_setpoint - force
-        if error != error or abs(error) > ERROR_MAX:  # overflow of huge values
-            error = clamp(error, -ERROR_MAX, ERROR_MAX)
-        ff = self.feedforward
-        if self._bumpless:
-            self.i_term = 0.0
-            if self.force_ki > 0.0:
-                self.i_term = bumpless_i_term(
-                    self.pwm - ff,
-                    error,
-                    self.force_kp,
-                    1.0,
-                    self.dead_zone_pwm,
-                    self.dead_zone_band,
-                )
-            self._bumpless = False
-            dt = 0.0  # the switch step reproduces the last output exactly
-        # The PI part works inside the limits left after the feed-forward, so its
-        # anti-windup still clamps at the true output limits.
-        u, self.i_term, demand = pi_step(
-            self.i_term,
-            error,
-            dt,
-            self.force_kp,
-            self.force_ki,
-            lo - ff,
-            hi - ff,
-            1.0,
-            self.dead_zone_pwm,
-            self.dead_zone_band,
-        )
-        return u + ff, demand + ff
-
-    def _length_step(self, dt, length, lo, hi):
-        """Length loop: :func:`pi_step` outside the tolerance band; inside it, no
-        proportional term, and the integrator is bled to zero with time constant
-        LENGTH_BLEED_S, so the motor stops without dithering between counts."""
-        error = self.length_setpoint - length
-        if error != error or abs(error) > ERROR_MAX:
-            error = clamp(error, -ERROR_MAX, ERROR_MAX)
-        # The slack keeps an error of exactly one count inside despite rounding (the
-        # ESP32 port of MicroPython computes in single precision).
-        inside = abs(error) <= self.length_tolerance * (1.0 + 1e-3)
-        if self._bumpless:
-            self.i_term = 0.0
-            if self.length_ki > 0.0:
-                kp = 0.0 if inside else self.length_kp
-                self.i_term = bumpless_i_term(self.pwm, error, kp, self.length_pwm_max)
-            self._bumpless = False
-            dt = 0.0
-        if not inside:
-            u, self.i_term, demand = pi_step(
-                self.i_term, error, dt, self.length_kp, self.length_ki, lo, hi, self.length_pwm_max
-            )
-            return u, demand
-        demand = self.i_term
-        u = clamp(demand, lo, hi)
-        if dt > 0.0:
-            self.i_term -= self.i_term * min(dt / LENGTH_BLEED_S, 1.0)
-            if abs(self.i_term) < LENGTH_BLEED_FLOOR:
-                self.i_term = 0.0
-        return u, demand
+        return loop_step(self.flat, as_float(dt), as_float(force_n), as_float(length_m))

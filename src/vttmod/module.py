@@ -5,7 +5,11 @@ run this one state machine: :meth:`MemberModule.command` when a command frame
 arrives, :meth:`MemberModule.tick` once per loop period with the raw sensor
 readings, and the returned PWM goes to the motor driver.
 
-MicroPython-compatible: plain classes, only ``math``.
+MicroPython-compatible: plain classes, only ``math``. As in
+:mod:`vttmod.member_loop`, the state is a flat list of floats (the ``M_*``
+indices) and the logic plain functions over it (:func:`module_command`,
+:func:`module_tick`), which the digital twin compiles on the host;
+:class:`MemberModule` wraps one module's lists.
 
 Safety rules, in the order :meth:`MemberModule.tick` applies them:
 
@@ -31,6 +35,8 @@ from vttmod.member_loop import (
     DEAD_ZONE_PWM,
     FORCE_KI,
     FORCE_KP,
+    L_MODE,
+    L_STATUS,
     LENGTH_KI,
     LENGTH_KP,
     LENGTH_PWM_MAX,
@@ -38,12 +44,16 @@ from vttmod.member_loop import (
     MemberLoop,
     as_float,
     is_finite_number,
+    is_mode,
+    loop_set_mode,
+    loop_step,
+    mode_number,
+    number,
 )
 from vttmod.modes import (
     MODE_FORCE,
     MODE_HOLD,
     MODE_LENGTH,
-    MODE_NAMES,
     MODE_PWM,
     STATUS_FAULTS,
     STATUS_LENGTH_RANGE,
@@ -55,6 +65,8 @@ from vttmod.modes import (
     STATUS_WATCHDOG,
 )
 from vttmod.sensing import (
+    HX711_MAX,
+    HX711_MIN,
     METRES_PER_COUNT,
     NEWTONS_PER_COUNT,
     force_from_raw,
@@ -166,12 +178,194 @@ class ModuleConfig:
         return {name: getattr(self, name) for name in _FIELD_NAMES}
 
 
+# --- The module's flat state: index of each value in the list of floats. --------------------
+# Copied from the config when the module is built (read every tick):
+M_L_MIN = 0  # [m]
+M_L_MAX = 1  # [m]
+M_FORCE_LIMIT = 2  # [N]
+M_LENGTH_MARGIN = 3  # [m]
+M_PERIOD = 4  # [s]
+M_WATCHDOG_PERIODS = 5  # [ticks]
+M_METRES_PER_COUNT = 6  # [m]
+M_LENGTH_OFFSET = 7  # [m]
+M_NEWTONS_PER_COUNT = 8  # [N]
+M_TARE_OFFSET = 9  # [counts]
+M_STUCK_SAMPLES = 10  # [ticks]
+M_FREE_SPEED = 11  # [m/s]
+# State:
+M_FAULTS = 12  # latched STATUS_FAULTS bits
+M_WATCHDOG = 13  # flag
+M_REJECTED = 14  # flag
+M_TIME = 15  # module clock [s]
+M_RAW_LOAD = 16  # last valid HX711 reading [counts]; NaN if the last one was not
+M_COUNTS = 17  # last quadrature count [counts]; NaN if it was not a number
+M_FORCE = 18  # [N]
+M_LENGTH = 19  # [m]
+M_PWM = 20  # [PWM]
+M_LAST_TIME = 21  # previous tick's clock [s], valid when M_HAS_LAST_TIME is 1
+M_HAS_LAST_TIME = 22  # flag
+M_TICKS_SINCE_COMMAND = 23  # [ticks]
+M_STUCK_TICKS = 24  # [ticks]
+MODULE_SIZE = 25
+
+_CONFIG_SLOTS = (
+    ("l_min", M_L_MIN),
+    ("l_max", M_L_MAX),
+    ("force_limit", M_FORCE_LIMIT),
+    ("length_margin", M_LENGTH_MARGIN),
+    ("period_s", M_PERIOD),
+    ("watchdog_periods", M_WATCHDOG_PERIODS),
+    ("metres_per_count", M_METRES_PER_COUNT),
+    ("length_offset", M_LENGTH_OFFSET),
+    ("newtons_per_count", M_NEWTONS_PER_COUNT),
+    ("tare_offset", M_TARE_OFFSET),
+    ("stuck_samples", M_STUCK_SAMPLES),
+    ("free_speed", M_FREE_SPEED),
+)
+
+
+def module_state(config):
+    """A new module's flat state (a list of MODULE_SIZE floats) from a ModuleConfig."""
+    state = [0.0] * MODULE_SIZE
+    for name, index in _CONFIG_SLOTS:
+        state[index] = float(getattr(config, name))
+    state[M_RAW_LOAD] = NAN
+    state[M_FORCE] = NAN
+    state[M_LENGTH] = NAN
+    return state
+
+
+def module_command(state, loop, mode, setpoint, rate):
+    """:meth:`MemberModule.command` on the flat ``state`` and ``loop``; numbers in (NaN,
+    or mode -1, for garbage). True when accepted."""
+    valid = is_mode(mode)
+    if valid and mode != MODE_HOLD:
+        valid = math.isfinite(setpoint)
+        if valid and mode == MODE_FORCE:
+            valid = abs(setpoint) <= state[M_FORCE_LIMIT]
+        elif valid and mode == MODE_LENGTH:
+            valid = state[M_L_MIN] <= setpoint <= state[M_L_MAX]
+        elif valid and mode == MODE_PWM:
+            valid = abs(setpoint) <= 1.0
+    feedforward = 0.0
+    if valid and mode == MODE_FORCE:
+        valid = math.isfinite(rate)
+        if valid:
+            feedforward = rate / state[M_FREE_SPEED]
+            valid = -1.0 <= feedforward <= 1.0
+    if not valid:
+        state[M_REJECTED] = 1.0
+        return False
+    state[M_REJECTED] = 0.0
+    state[M_WATCHDOG] = 0.0
+    state[M_TICKS_SINCE_COMMAND] = 0.0
+    if state[M_FAULTS] == 0.0:
+        loop_set_mode(loop, mode, setpoint, feedforward)
+    return True
+
+
+def module_advance_clock(state, now):
+    """The integration step of this tick [s], and the module clock set from ``now``."""
+    period = state[M_PERIOD]
+    dt = period
+    if math.isfinite(now):
+        if state[M_HAS_LAST_TIME] != 0.0 and 0.0 < now - state[M_LAST_TIME] <= 4.0 * period:
+            dt = now - state[M_LAST_TIME]
+        state[M_LAST_TIME] = now
+        state[M_HAS_LAST_TIME] = 1.0
+        state[M_TIME] = now
+    else:
+        state[M_TIME] += period
+    return dt
+
+
+def module_tick(state, loop, now, raw_load, counts):
+    """:meth:`MemberModule.tick` on the flat ``state`` and ``loop``: the clock [s] (NaN if
+    garbage), the HX711 reading [counts] (NaN unless an integer) and the quadrature
+    count [counts] (NaN unless a number) in, PWM in [-1, 1] out."""
+    dt = module_advance_clock(state, now)
+    state[M_COUNTS] = counts
+    raw_ok = HX711_MIN < raw_load < HX711_MAX
+    faults = int(state[M_FAULTS])
+    if raw_ok and raw_load == state[M_RAW_LOAD] and state[M_PWM] != 0.0:
+        # Capped like the watchdog's count: it only matters whether it reached the limit.
+        state[M_STUCK_TICKS] = min(state[M_STUCK_TICKS] + 1.0, state[M_STUCK_SAMPLES])
+    else:
+        state[M_STUCK_TICKS] = 0.0
+    if raw_ok:
+        state[M_RAW_LOAD] = raw_load
+        force = force_from_raw(raw_load, state[M_NEWTONS_PER_COUNT], state[M_TARE_OFFSET])
+    else:
+        state[M_RAW_LOAD] = NAN
+        force = NAN
+        faults |= STATUS_SENSOR
+    state[M_FORCE] = force
+    if state[M_STUCK_SAMPLES] != 0.0 and state[M_STUCK_TICKS] >= state[M_STUCK_SAMPLES]:
+        faults |= STATUS_SENSOR
+    length = NAN
+    if math.isfinite(counts):
+        length = length_from_counts(counts, state[M_METRES_PER_COUNT], state[M_LENGTH_OFFSET])
+    state[M_LENGTH] = length
+    margin = state[M_LENGTH_MARGIN]
+    if not (state[M_L_MIN] - margin <= length <= state[M_L_MAX] + margin):
+        faults |= STATUS_LENGTH_RANGE  # NaN included
+    if raw_ok and abs(force) > state[M_FORCE_LIMIT]:
+        faults |= STATUS_OVERFORCE
+    state[M_FAULTS] = float(faults)
+    ticks = state[M_TICKS_SINCE_COMMAND] + 1.0
+    if ticks >= state[M_WATCHDOG_PERIODS]:
+        if state[M_WATCHDOG] == 0.0:
+            state[M_WATCHDOG] = 1.0
+            loop_set_mode(loop, MODE_HOLD, 0.0, 0.0)
+        ticks = state[M_WATCHDOG_PERIODS]  # no overflow on long silences
+    state[M_TICKS_SINCE_COMMAND] = ticks
+    if faults:
+        loop_set_mode(loop, MODE_HOLD, 0.0, 0.0)
+    pwm = loop_step(loop, dt, force, length)
+    state[M_PWM] = pwm
+    return pwm
+
+
+def module_status(state, loop):
+    """OR of the ``STATUS_*`` bits of the flat ``state`` and ``loop``."""
+    status = int(state[M_FAULTS])
+    if state[M_WATCHDOG] != 0.0:
+        status |= STATUS_WATCHDOG
+    if state[M_REJECTED] != 0.0:
+        status |= STATUS_REJECTED
+    loop_bits = STATUS_SATURATED | STATUS_LIMIT_GUARD | STATUS_SENSOR | STATUS_REJECTED
+    return status | (int(loop[L_STATUS]) & loop_bits)
+
+
+def _state_property(index, kind):
+    """An attribute stored in ``self.flat[index]``, read back as ``kind``."""
+
+    def get(self):
+        return kind(self.flat[index])
+
+    def put(self, value):
+        self.flat[index] = float(value)
+
+    return property(get, put)
+
+
 class MemberModule:
     """One member module's state machine: commands in, PWM out.
+
+    The state lives in ``flat`` (the ``M_*`` indices) and ``loop.flat``; the
+    attributes read and write it.
 
     Args:
         config: A :class:`ModuleConfig` (default values if None).
     """
+
+    faults = _state_property(M_FAULTS, int)
+    watchdog = _state_property(M_WATCHDOG, bool)
+    rejected = _state_property(M_REJECTED, bool)
+    time = _state_property(M_TIME, float)
+    force = _state_property(M_FORCE, float)
+    length = _state_property(M_LENGTH, float)
+    pwm = _state_property(M_PWM, float)
 
     def __init__(self, config=None):
         self.config = ModuleConfig() if config is None else config
@@ -188,18 +382,29 @@ class MemberModule:
             l_min=cfg.l_min,
             l_max=cfg.l_max,
         )
-        self.faults = 0
-        self.watchdog = False
-        self.rejected = False
-        self.time = 0.0
-        self.raw_load = None
-        self.counts = 0
-        self.force = NAN
-        self.length = NAN
-        self.pwm = 0.0
-        self._last_time = None
-        self._ticks_since_command = 0
-        self._stuck_ticks = 0
+        self.flat = module_state(cfg)
+        self._raw_load = None
+        self._counts = 0
+
+    @property
+    def raw_load(self):
+        """The last raw HX711 reading, as given to :meth:`tick` (None before the first)."""
+        return self._raw_load
+
+    @raw_load.setter
+    def raw_load(self, value):
+        self._raw_load = value
+        self.flat[M_RAW_LOAD] = float(value) if hx711_in_range(value) else NAN
+
+    @property
+    def counts(self):
+        """The last quadrature count, as given to :meth:`tick`."""
+        return self._counts
+
+    @counts.setter
+    def counts(self, value):
+        self._counts = value
+        self.flat[M_COUNTS] = number(value)
 
     def command(self, mode, setpoint, now, rate=0.0):
         """A command from the host: ``mode`` with ``setpoint`` (force [N], length [m] or
@@ -211,31 +416,9 @@ class MemberModule:
         in [l_min, l_max], |PWM| <= 1. A valid command feeds the watchdog and ends
         a watchdog hold; while a fault is latched it changes nothing else.
         """
-        cfg = self.config
-        valid = not isinstance(mode, bool) and mode in MODE_NAMES
-        if valid and mode != MODE_HOLD:
-            valid = is_finite_number(setpoint)
-            if valid and mode == MODE_FORCE:
-                valid = abs(setpoint) <= cfg.force_limit
-            elif valid and mode == MODE_LENGTH:
-                valid = cfg.l_min <= setpoint <= cfg.l_max
-            elif valid and mode == MODE_PWM:
-                valid = abs(setpoint) <= 1.0
-        feedforward = 0.0
-        if valid and mode == MODE_FORCE:
-            valid = is_finite_number(rate)
-            if valid:
-                feedforward = rate / cfg.free_speed
-                valid = -1.0 <= feedforward <= 1.0
-        if not valid:
-            self.rejected = True
-            return False
-        self.rejected = False
-        self.watchdog = False
-        self._ticks_since_command = 0
-        if not self.faults:
-            self.loop.set_mode(mode, setpoint, feedforward)
-        return True
+        return module_command(
+            self.flat, self.loop.flat, mode_number(mode), number(setpoint), number(rate)
+        )
 
     def tick(self, now, raw_load, counts):
         """One loop period: raw HX711 reading and quadrature count in, PWM in [-1, 1] out.
@@ -247,73 +430,24 @@ class MemberModule:
             raw_load: Signed HX711 reading [counts].
             counts: Quadrature count [counts].
         """
-        cfg = self.config
-        dt = self._advance_clock(now)
-        self.counts = counts
-        raw_ok = hx711_in_range(raw_load)
-        if raw_ok and raw_load == self.raw_load and self.pwm != 0.0:
-            self._stuck_ticks += 1
-        else:
-            self._stuck_ticks = 0
-        self.raw_load = raw_load
-        if raw_ok:
-            self.force = force_from_raw(raw_load, cfg.newtons_per_count, cfg.tare_offset)
-        else:
-            self.force = NAN
-            self.faults |= STATUS_SENSOR
-        if cfg.stuck_samples and self._stuck_ticks >= cfg.stuck_samples:
-            self.faults |= STATUS_SENSOR
-        if is_finite_number(counts):
-            self.length = length_from_counts(counts, cfg.metres_per_count, cfg.length_offset)
-        else:
-            self.length = NAN
-        if not (cfg.l_min - cfg.length_margin <= self.length <= cfg.l_max + cfg.length_margin):
-            self.faults |= STATUS_LENGTH_RANGE  # NaN included
-        if raw_ok and abs(self.force) > cfg.force_limit:
-            self.faults |= STATUS_OVERFORCE
-        self._ticks_since_command += 1
-        if self._ticks_since_command >= cfg.watchdog_periods:
-            if not self.watchdog:
-                self.watchdog = True
-                self.loop.set_mode(MODE_HOLD)
-            self._ticks_since_command = cfg.watchdog_periods  # no overflow on long silences
-        if self.faults:
-            self.loop.set_mode(MODE_HOLD)
-        self.pwm = self.loop.step(dt, self.force, self.length)
-        return self.pwm
-
-    def _advance_clock(self, now):
-        period = self.config.period_s
-        now = as_float(now)
-        dt = period
-        if math.isfinite(now):
-            if self._last_time is not None and 0.0 < now - self._last_time <= 4.0 * period:
-                dt = now - self._last_time
-            self._last_time = now
-            self.time = now
-        else:
-            self.time += period
-        return dt
+        self._raw_load = raw_load
+        self._counts = counts
+        raw = float(raw_load) if hx711_in_range(raw_load) else NAN
+        return module_tick(self.flat, self.loop.flat, as_float(now), raw, number(counts))
 
     @property
     def status(self):
         """OR of the ``STATUS_*`` bits."""
-        status = self.faults
-        if self.watchdog:
-            status |= STATUS_WATCHDOG
-        if self.rejected:
-            status |= STATUS_REJECTED
-        loop_bits = STATUS_SATURATED | STATUS_LIMIT_GUARD | STATUS_SENSOR | STATUS_REJECTED
-        return status | (self.loop.status & loop_bits)
+        return module_status(self.flat, self.loop.flat)
 
     @property
     def mode(self):
-        return self.loop.mode
+        return int(self.loop.flat[L_MODE])
 
     def reset(self):
         """Clear the latched faults; the module stays in HOLD until the next command."""
         self.faults &= ~STATUS_FAULTS
-        self._stuck_ticks = 0
+        self.flat[M_STUCK_TICKS] = 0.0
         self.loop.set_mode(MODE_HOLD)
 
     def tare(self):
@@ -321,6 +455,7 @@ class MemberModule:
         if not hx711_in_range(self.raw_load):
             return False
         self.config.tare_offset = float(self.raw_load)
+        self.flat[M_TARE_OFFSET] = self.config.tare_offset
         return True
 
     def zero_length(self, length_m):
@@ -331,6 +466,7 @@ class MemberModule:
         self.config.length_offset = length_offset_for(
             self.counts, float(length_m), self.config.metres_per_count
         )
+        self.flat[M_LENGTH_OFFSET] = self.config.length_offset
         self.length = float(length_m)
         self.loop.length_setpoint = self.length
         return True
