@@ -337,6 +337,20 @@ def module_status(state, loop):
     return status | (int(loop[L_STATUS]) & loop_bits)
 
 
+#: Fields of a module's report, in :func:`module_report`'s order (vtt.signals.ModuleState's).
+REPORT_FIELDS = ("length", "force", "pwm", "mode", "status", "time")
+
+
+def module_report(state, loop, out):
+    """What the module reports, into ``out`` (floats, in REPORT_FIELDS order)."""
+    out[0] = state[M_LENGTH]
+    out[1] = state[M_FORCE]
+    out[2] = state[M_PWM]
+    out[3] = loop[L_MODE]
+    out[4] = float(module_status(state, loop))
+    out[5] = state[M_TIME]
+
+
 def _state_property(index, kind):
     """An attribute stored in ``self.flat[index]``, read back as ``kind``."""
 

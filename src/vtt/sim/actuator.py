@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from vtt.sim.checks import SimulationParameterError, fraction, positive
+from vtt.sim.compile import compiled
 
 
 @dataclass(frozen=True)
@@ -125,6 +126,74 @@ def zipper_stall_force(torque: float, efficiency: float, pitch: float) -> float:
     return 2.0 * math.pi * efficiency * torque / pitch
 
 
+def member_extension_rate(
+    pwm: float,
+    axial_force: float,
+    length: float,
+    l_min: float,
+    l_max: float,
+    stall_force: float,
+    free_speed: float,
+    breakaway_pwm: float,
+) -> float:
+    """Extension rate of one member [m/s], positive extends (the module docstring's law).
+
+    Scalar floats in and out: the digital twin's kernel compiles this (see
+    :mod:`vtt.sim.compile`); :func:`extension_rate` applies it to arrays.
+
+    Args:
+        pwm: Motor command in [-1, 1] (beyond is saturated: the H-bridge cannot exceed
+            100 % duty).
+        axial_force: Member force [N], positive in compression.
+        length: Current member length [m]; ``l_min``, ``l_max`` its limits [m].
+        stall_force, free_speed, breakaway_pwm: :class:`SpiralZipperParams`' values.
+    """
+    # Written as multiplications by 0/1 in this order so that the zeros keep the sign
+    # (and the rates the bits) of the array form it replaced.
+    direction = 1.0 if pwm > 0.0 else (-1.0 if pwm < 0.0 else 0.0)
+    # At a limit the motor has no drive in that direction (the module's limit guard).
+    free = length < l_max if direction > 0.0 else length > l_min
+    direction *= 1.0 if free else 0.0
+    # Only a load against the drive counts: a self-locking drive is never helped along.
+    opposing = axial_force * direction
+    if opposing < 0.0:
+        opposing = 0.0
+    opposing *= 1.0 / stall_force
+    drive = abs(pwm)
+    rate = 1.0 if drive > 1.0 else drive
+    rate -= opposing
+    if rate < 0.0:
+        rate = 0.0
+    rate *= direction
+    rate *= (1.0 if drive >= breakaway_pwm else 0.0) * free_speed
+    return rate
+
+
+def extension_rates(
+    pwm: np.ndarray,
+    axial_force: np.ndarray,
+    length: np.ndarray,
+    l_min: np.ndarray,
+    l_max: np.ndarray,
+    stall_force: float,
+    free_speed: float,
+    breakaway_pwm: float,
+    out: np.ndarray,
+) -> None:
+    """:func:`member_extension_rate` of every member of 1-d arrays, into ``out`` [m/s]."""
+    for i in range(pwm.shape[0]):
+        out[i] = member_extension_rate(
+            pwm[i],
+            axial_force[i],
+            length[i],
+            l_min[i],
+            l_max[i],
+            stall_force,
+            free_speed,
+            breakaway_pwm,
+        )
+
+
 def extension_rate(
     params: SpiralZipperParams,
     pwm: np.ndarray,
@@ -147,22 +216,15 @@ def extension_rate(
         the other inputs broadcast to it.
     """
     u = np.array(pwm, dtype=float, ndmin=1)
-    lo, hi = limits
-    # In-place operations on few arrays: this runs for every member at the module rate.
-    direction = np.sign(u)
-    # At a limit the motor has no drive in that direction (the module's limit guard).
-    direction *= np.where(direction > 0.0, length < hi, length > lo)
-    # Only a load against the drive counts: a self-locking drive is never helped along.
-    opposing = axial_force * direction
-    np.maximum(opposing, 0.0, out=opposing)
-    opposing *= 1.0 / params.stall_force
-    drive = np.abs(u)
-    rate = np.minimum(drive, 1.0)
-    rate -= opposing
-    np.maximum(rate, 0.0, out=rate)
-    rate *= direction
-    rate *= (drive >= params.breakaway_pwm) * params.free_speed
-    return rate
+    flat = [
+        np.ascontiguousarray(np.broadcast_to(np.asarray(x, dtype=float), u.shape)).reshape(-1)
+        for x in (u, axial_force, length, *limits)
+    ]
+    rate = np.empty(u.size)
+    compiled(extension_rates)(
+        *flat, params.stall_force, params.free_speed, params.breakaway_pwm, rate
+    )
+    return rate.reshape(u.shape)
 
 
 def motor_current(params: SpiralZipperParams, pwm: np.ndarray, rate: np.ndarray) -> np.ndarray:

@@ -13,6 +13,11 @@ Two layers, so the emulator can put the real firmware between them:
 Time: the plant advances in module periods; within one period every module
 holds its PWM, the actuators' extension rates are fixed, and MuJoCo integrates
 the rest lengths and the nodes over several physics steps in one call.
+
+The per-period work runs compiled, one call per control tick
+(:mod:`vtt.sim.kernel`); the classes here hold its arrays and do, in Python,
+what happens once per control tick: the host's commands and observations, the
+random draws, the divergence check.
 """
 
 from __future__ import annotations
@@ -28,15 +33,37 @@ from vtt.backends.base import Backend
 from vtt.backends.runner import check_period
 from vtt.errors import BackendError, SimulationError
 from vtt.signals import MemberCommand, ModuleState, Observation
-from vtt.sim.actuator import SpiralZipperParams, extension_rate
+from vtt.sim.actuator import SpiralZipperParams
+from vtt.sim.compile import FastCall, compiled
+from vtt.sim.kernel import (
+    C_BREAKAWAY_PWM,
+    C_CELL_NOISE_STD,
+    C_CELL_PERIOD,
+    C_CELL_SCALE,
+    C_FREE_SPEED,
+    C_FRICTION_COEFFICIENT,
+    C_INITIAL_COUNT,
+    C_LENGTH_PER_COUNT,
+    C_MODULE_PERIOD,
+    C_PHYSICS_STEPS,
+    C_STALL_FORCE,
+    CONSTANTS,
+    LinkSettings,
+    ModuleArrays,
+    PlantArrays,
+    command_modules,
+    plant_period,
+    plant_sense,
+    twin_advance,
+)
 from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.mjcf import SceneIndex, build_model, reset
 from vtt.sim.scene import Scene
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
 from vtt.sim.stability import DivergenceMonitor, check_timestep
-from vttmod.member_loop import LOOP_PERIOD_S
+from vttmod.member_loop import LOOP_PERIOD_S, LOOP_SIZE
 from vttmod.modes import MODE_HOLD
-from vttmod.module import MemberModule, ModuleConfig
+from vttmod.module import MODULE_SIZE, REPORT_FIELDS, MemberModule, ModuleConfig, module_report
 from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state
 
 #: Bytes on the air of one state frame (the wire protocol's own encoding), for airtime.
@@ -101,66 +128,90 @@ class TrussPlant:
         self.model = build_model(scene)
         self.data = mujoco.MjData(self.model)
         reset(self.model, self.data, scene)
-        self.index = SceneIndex.of(self.model, scene)
-        self.monitor = DivergenceMonitor(self.model, self.index, self.data)
+        self.index = index = SceneIndex.of(self.model, scene)
+        self.monitor = DivergenceMonitor(self.model, index, self.data)
         truss = scene.truss
         self.member_names = truss.member_names
-        self._limits = (truss.length_limits[:, 0].copy(), truss.length_limits[:, 1].copy())
         cell_rng, counter_rng = np.random.default_rng(seed).spawn(2)
         m = truss.num_members
-        self.load_cells = LoadCell(params.load_cell, m, cell_rng)
-        self.start_lengths = self.index.member_lengths(self.data)
+        self.load_cells = cells = LoadCell(params.load_cell, m, cell_rng)
+        self.start_lengths = index.member_lengths(self.data)
         self.counters = ToothCounter(params.tooth_counter, self.start_lengths, counter_rng)
-        self._pwm = np.zeros(m)
-        self._base_frictionloss = self.model.tendon_frictionloss[self.index.member_tendons].copy()
-        self._time = 0.0
-        self._sense()
+        constants = np.zeros(CONSTANTS)
+        constants[C_STALL_FORCE] = params.actuator.stall_force
+        constants[C_FREE_SPEED] = params.actuator.free_speed
+        constants[C_BREAKAWAY_PWM] = params.actuator.breakaway_pwm
+        constants[C_FRICTION_COEFFICIENT] = scene.member_friction_coefficient
+        constants[C_MODULE_PERIOD] = params.module_period
+        constants[C_PHYSICS_STEPS] = self._steps
+        constants[C_CELL_PERIOD] = params.load_cell.period
+        constants[C_CELL_NOISE_STD] = params.load_cell.noise_std
+        constants[C_CELL_SCALE] = params.load_cell.scale
+        constants[C_LENGTH_PER_COUNT] = params.tooth_counter.length_per_count
+        constants[C_INITIAL_COUNT] = params.tooth_counter.initial_count
+        tendons = np.array(index.member_tendons, dtype=np.int64)
+        self.arrays = PlantArrays(
+            ctrl=self.data.ctrl,
+            actuator_force=self.data.actuator_force,
+            ten_length=self.data.ten_length,
+            frictionloss=self.model.tendon_frictionloss,
+            actuators=np.array(index.member_actuators, dtype=np.int64),
+            tendons=tendons,
+            pwm=np.zeros(m),
+            forces=np.zeros(m),
+            lengths=np.zeros(m),
+            l_min=truss.length_limits[:, 0].copy(),
+            l_max=truss.length_limits[:, 1].copy(),
+            base_frictionloss=self.model.tendon_frictionloss[tendons].copy(),
+            clock=np.zeros(1),
+            cell_offset=cells.offset,
+            cell_next=cells.next_sample_time,
+            cell_time=cells.sample_time,
+            cell_counts=cells.counts,
+            cell_fresh=cells.fresh,
+            noise=cells.noise,
+            noise_cursor=cells.cursor,
+            tooth_reference=self.counters.reference_length,
+            tooth_fraction=self.counters.fraction,
+            tooth_counts=np.zeros(m, dtype=np.int64),
+            constants=constants,
+        )
+        self._plant_period = FastCall(plant_period)
+        self.reserve_noise(1)
+        compiled(plant_sense)(self.arrays)
 
     @property
     def time(self) -> float:
         """Plant time [s] (a multiple of the module period)."""
-        return self._time
+        return float(self.arrays.clock[0])
 
     @property
     def module_period(self) -> float:
         return self.params.module_period
 
-    def _sense(self) -> None:
-        forces = self.index.member_forces(self.data)
-        lengths = self.index.member_lengths(self.data)
-        self._reading = self.load_cells.update(self._time, forces)
-        self._counts = self.counters.count(lengths)
-        self._forces, self._lengths = forces, lengths
+    def reserve_noise(self, periods: int) -> None:
+        """Draw the load cells' noise ahead for ``periods`` more module periods."""
+        noise = self.load_cells.noise_for(periods)
+        if noise is not self.arrays.noise:
+            self.arrays = self.arrays._replace(noise=noise)
 
     def sense(self) -> tuple[np.ndarray, np.ndarray]:
         """Raw HX711 counts and quadrature counts of every member now, int64 arrays (M,)."""
-        return self._reading.counts, self._counts
+        return self.arrays.cell_counts.copy(), self.arrays.tooth_counts.copy()
 
     def actuate(self, pwm: np.ndarray | list[float]) -> None:
         """Motor PWM of every member in [-1, 1], held until the next call."""
         u = np.array(pwm, dtype=float)
-        if u.shape != self._pwm.shape or not np.isfinite(u).all():
-            raise SimulationError(f"pwm must be {self._pwm.size} finite values, got {pwm!r}")
-        np.minimum(u, 1.0, out=u)
-        np.maximum(u, -1.0, out=u)
-        self._pwm = u
+        held = self.arrays.pwm
+        if u.shape != held.shape or not np.isfinite(u).all():
+            raise SimulationError(f"pwm must be {held.size} finite values, got {pwm!r}")
+        np.clip(u, -1.0, 1.0, out=held)
 
     def step_period(self) -> None:
         """Advance one module period: actuator rates from the held PWM, the joints' friction
         from the member forces, then physics."""
-        rates = extension_rate(
-            self.params.actuator, self._pwm, self._forces, self._lengths, self._limits
-        )
-        self.index.set_extension_rates(self.data, rates)
-        coefficient = self.scene.member_friction_coefficient
-        if coefficient:  # load-dependent joint friction, held over the period
-            friction = np.abs(self._forces)
-            friction *= coefficient
-            friction += self._base_frictionloss
-            self.model.tendon_frictionloss[self.index.member_tendons] = friction
-        mujoco.mj_step(self.model, self.data, self._steps)
-        self._time += self.params.module_period
-        self._sense()
+        self.reserve_noise(1)
+        self._plant_period(self.model._address, self.data._address, self.arrays)
 
     def step(self, duration: float) -> None:
         """Advance ``duration`` [s], a whole number of module periods, with the PWM held."""
@@ -179,11 +230,11 @@ class TrussPlant:
         As if each module had been calibrated on the bench: its load cell tared
         unloaded, its length zeroed at assembly (count 0 at the start length).
         """
-        lo, hi = self._limits
+        a = self.arrays
         tooth = self.params.tooth_counter
         return {
-            "l_min": float(lo[i]),
-            "l_max": float(hi[i]),
+            "l_min": float(a.l_min[i]),
+            "l_max": float(a.l_max[i]),
             "metres_per_count": tooth.length_per_count,
             "length_offset": float(self.start_lengths[i])
             - tooth.initial_count * tooth.length_per_count,
@@ -196,8 +247,8 @@ class TrussPlant:
         """True signals for the recorder: node positions, member forces, boxes, load cells."""
         out: dict[str, Any] = {
             "true_node_positions": self.index.node_positions(self.data),
-            "true_member_forces": self._forces.copy(),
-            "true_member_lengths": self._lengths.copy(),
+            "true_member_forces": self.arrays.forces.copy(),
+            "true_member_lengths": self.arrays.lengths.copy(),
             "rest_lengths": self.index.rest_lengths(self.data),
         }
         for name, body in self.index.box_bodies.items():
@@ -207,11 +258,10 @@ class TrussPlant:
         return out
 
 
-def _state_of(module: MemberModule) -> ModuleState:
-    """What ``module`` reports now."""
-    return ModuleState(
-        module.length, module.force, module.pwm, module.mode, module.status, module.time
-    )
+def _state_of(report: np.ndarray) -> ModuleState:
+    """A module's report (vttmod.module.REPORT_FIELDS) as the host reads it."""
+    length, force, pwm, mode, status, time = report.tolist()
+    return ModuleState(length, force, pwm, int(mode), int(status), time)
 
 
 class SimBackend(Backend):
@@ -230,16 +280,38 @@ class SimBackend(Backend):
         self.timestep = params.plant.module_period
         self._report_every = check_period(params.report_period, self.timestep)
         names = self.plant.member_names
+        m = len(names)
         down_rng, up_rng = np.random.default_rng([seed, 1]).spawn(2)
         self._down = self._up = None
-        if params.link is not None:  # one link each way per module
-            self._down = RadioLinks(params.link, len(names), down_rng)
-            self._up = RadioLinks(params.link, len(names), up_rng)
+        link = params.link
+        if link is not None:  # one link each way per module
+            self._down = RadioLinks(link, m, down_rng, payload_width=3)
+            self._up = RadioLinks(link, m, up_rng, payload_width=len(REPORT_FIELDS))
+        # The kernel takes both banks either way; with an ideal link these stay empty.
+        quiet = LinkParams()
+        self._down_bank = self._down or RadioLinks(quiet, m, down_rng, 3)
+        self._up_bank = self._up or RadioLinks(quiet, m, up_rng, len(REPORT_FIELDS))
+        self._no_draws = np.zeros((1, 5, m))
+        link = link or quiet
+        self._radio = LinkSettings(
+            ideal=params.link is None,
+            report_every=self._report_every,
+            fixed_latency=link.fixed_latency(STATE_FRAME_BYTES),
+            airtime=link.airtime(STATE_FRAME_BYTES),
+            loss_probability=link.loss_probability,
+            burst_start_probability=link.burst_start_probability,
+            burst_mean_length=link.burst_mean_length,
+            duplicate_probability=link.duplicate_probability,
+            preserve_order=link.preserve_order,
+        )
         self._member_index = {name: i for i, name in enumerate(names)}
+        self._everyone = np.arange(m, dtype=np.int64)
+        self._ticks = np.zeros(1, dtype=np.int64)
+        self._twin_advance = FastCall(twin_advance)
+        self._periods: dict[float, int] = {}  # module periods in each duration advanced
+        self._command_modules = FastCall(command_modules)
         self._build_modules(params.module)
-        self._command_bytes = command_frame_bytes(len(names))
-        self._ticks = 0
-        self._host_states = [_state_of(m) for m in self.modules]
+        self._command_bytes = command_frame_bytes(m)
         self._started = False
 
     # --- modules ------------------------------------------------------------------------
@@ -249,8 +321,19 @@ class SimBackend(Backend):
             config = ModuleConfig(**{**self.plant.module_config(i), **settings})
             modules.append(MemberModule(config))
         raw, counts = self.plant.sense()
-        for module, r, c in zip(modules, raw, counts, strict=True):
-            module.tick(0.0, int(r), int(c))  # first reading: length and force known
+        for module, r, c in zip(modules, raw.tolist(), counts.tolist(), strict=True):
+            module.tick(0.0, r, c)  # first reading: length and force known
+        # The kernel's arrays take over the modules' state; each MemberModule keeps
+        # working on its rows (tests and tools use them).
+        m = len(modules)
+        flat = np.array([module.flat for module in modules]).reshape(m, MODULE_SIZE)
+        loops = np.array([module.loop.flat for module in modules]).reshape(m, LOOP_SIZE)
+        host = np.zeros((m, len(REPORT_FIELDS)))
+        for i, module in enumerate(modules):
+            module.flat, module.loop.flat = flat[i], loops[i]
+            module_report(flat[i], loops[i], host[i])
+        self._twin = ModuleArrays(flat, loops, host, np.zeros(m, dtype=np.int64), self._ticks)
+        self._host_states = [_state_of(row) for row in host]
         self.modules = modules
 
     def configure_modules(self, settings: Mapping[str, Any]) -> None:
@@ -267,7 +350,6 @@ class SimBackend(Backend):
         except ValueError as exc:
             raise BackendError(f"bad module settings: {exc}") from exc
         self.params = replace(self.params, module={**self.params.module, **settings})
-        self._host_states = [_state_of(m) for m in self.modules]
 
     # --- Backend ------------------------------------------------------------------------
     @property
@@ -279,6 +361,12 @@ class SimBackend(Backend):
         return self.plant.time
 
     def read(self) -> Observation:
+        changed = self._twin.host_changed
+        if changed.any():
+            host, states = self._twin.host, self._host_states
+            for i in np.flatnonzero(changed).tolist():
+                states[i] = _state_of(host[i])
+            changed[:] = 0
         return Observation(
             self.plant.time, dict(zip(self.plant.member_names, self._host_states, strict=True))
         )
@@ -295,50 +383,55 @@ class SimBackend(Backend):
         members = None if len(commands) == len(index) else sorted(index[n] for n in commands)
         targets = range(len(index)) if members is None else members
         names = self.plant.member_names
-        messages = [commands[names[i]].wire() for i in targets]
+        messages = np.array([commands[names[i]].wire() for i in targets], dtype=float)
         if self._down is None:
-            for i, (mode, setpoint, rate) in zip(targets, messages, strict=True):
-                self.modules[i].command(mode, setpoint, now, rate)
+            chosen = np.array(targets, dtype=np.int64)
+            self._command_modules(self._twin, chosen, messages.reshape(-1, 3))
         else:
-            self._down.send(now, messages, self._command_bytes, members)
+            chosen = self._everyone if members is None else np.array(members, dtype=np.int64)
+            self._down.send_rows(now, chosen, messages, self._command_bytes)
 
     def advance(self, duration: float) -> None:
         self._started = True
-        for _ in range(self.plant._periods(duration)):
-            self._tick()
-        self.plant.monitor.check(self.plant.data)
-
-    def _tick(self) -> None:
+        periods = self._periods.get(duration)
+        if periods is None:
+            periods = self._periods[duration] = self.plant._periods(duration)
         plant = self.plant
-        now = plant.time
-        modules = self.modules
-        down, up = self._down, self._up
-        if down is not None and down.next_arrival() <= now:
-            for i, (mode, setpoint, rate) in down.deliver(now):
-                modules[i].command(mode, setpoint, now, rate)
-        raw, counts = plant.sense()
-        raw, counts = raw.tolist(), counts.tolist()  # Python ints, as on the device
-        ticks = zip(modules, raw, counts, strict=True)
-        plant.actuate([m.tick(now, r, c) for m, r, c in ticks])
-        self._ticks += 1
-        if self._ticks % self._report_every == 0:
-            states = [_state_of(m) for m in modules]
-            if up is None:
-                self._host_states = states
-            else:
-                up.send(now, states, STATE_FRAME_BYTES)
-        if up is not None and up.next_arrival() <= now:
-            host = self._host_states
-            for i, state in up.deliver(now):
-                if state.time >= host[i].time:  # drop stale duplicates
-                    host[i] = state
-        plant.step_period()
+        monitor = plant.monitor
+        if not periods:
+            monitor.check(plant.data)
+            return
+        plant.reserve_noise(periods)
+        up = self._up_bank
+        draws = self._no_draws
+        if self._up is not None:
+            sends = periods // self._report_every + 1
+            up.reserve(sends)
+            draws = up.draws_for(sends)
+        healthy = self._twin_advance(
+            periods,
+            plant.model._address,
+            plant.data._address,
+            plant.arrays,
+            self._twin,
+            self._down_bank.state,
+            up.state,
+            draws,
+            up.draw_cursor,
+            self._radio,
+            monitor.view,
+            monitor.max_speed,
+        )
+        if healthy:
+            monitor.passed(plant.data)
+        else:
+            monitor.check(plant.data)  # names what went wrong
 
     def stop(self) -> None:
         # The stop path must always reach the modules: straight to them, not over the radio.
-        now = self.plant.time
-        for module in self.modules:
-            module.command(MODE_HOLD, 0.0, now)
+        hold = np.zeros((len(self._everyone), 3))
+        hold[:, 0] = MODE_HOLD
+        self._command_modules(self._twin, self._everyone, hold)
 
     def record(self) -> dict[str, Any]:
         return self.plant.record()

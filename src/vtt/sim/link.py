@@ -26,14 +26,14 @@ reorder exactly when the jitter exceeds the gap between their sends.
 
 from __future__ import annotations
 
-import heapq
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
+from vtt.errors import SimulationError
 from vtt.sim.checks import (
     SimulationParameterError,
     finite,
@@ -41,6 +41,7 @@ from vtt.sim.checks import (
     non_negative,
     positive,
 )
+from vtt.sim.compile import FastCall, compiled
 
 
 @dataclass(frozen=True)
@@ -162,38 +163,293 @@ class LinkStatistics:
         return float(np.percentile(self.latencies, q)) if self.latencies.size else math.nan
 
 
+class LinkState(NamedTuple):
+    """Every array of a bank of ``n`` links (what the twin's kernel updates in place).
+
+    Each link's queue holds its copies in flight in arrival order (ties in send
+    order), in the first ``length[i]`` slots of its rows.
+
+    Attributes:
+        arrival: Arrival time of each queued copy [s], (n, capacity).
+        seq: Send order of each queued copy (bank-wide), (n, capacity).
+        sent_at: Send time of each queued copy [s], (n, capacity).
+        payload: Each queued copy's payload, (n, capacity, width) floats.
+        length: Copies queued per link, (n,).
+        counter: The next send order number, (1,).
+        last_send: Time of each link's last send [s], (n,).
+        last_arrival: Each link's latest queued arrival [s] (for ``preserve_order``), (n,).
+        in_burst: 1.0 where a link is in a loss burst, (n,).
+        sent, lost, duplicated, delivered: Counts per link, (n,).
+        latencies: Arrival minus send time of each delivered copy [s], in delivery
+            order, the first ``delivered[i]`` of row i, (n, capacity).
+    """
+
+    arrival: np.ndarray
+    seq: np.ndarray
+    sent_at: np.ndarray
+    payload: np.ndarray
+    length: np.ndarray
+    counter: np.ndarray
+    last_send: np.ndarray
+    last_arrival: np.ndarray
+    in_burst: np.ndarray
+    sent: np.ndarray
+    lost: np.ndarray
+    duplicated: np.ndarray
+    delivered: np.ndarray
+    latencies: np.ndarray
+
+
+class LinkDraws(NamedTuple):
+    """The random numbers of one send of ``k`` messages, drawn in this order.
+
+    Attributes:
+        loss: Uniform [0, 1) per message: lost when below the loss probability.
+        burst: Uniform per message, the burst state's change (empty when bursts are off).
+        jitter: The exponential extra wait per message [s].
+        duplicate: Uniform per message: duplicated when below the probability (empty
+            when duplicates are off).
+        duplicate_jitter: The duplicate's own extra wait [s] (empty when off).
+    """
+
+    loss: np.ndarray
+    burst: np.ndarray
+    jitter: np.ndarray
+    duplicate: np.ndarray
+    duplicate_jitter: np.ndarray
+
+
+_NONE = np.zeros(0)
+
+
+def draw_send(params: LinkParams, rng: np.random.Generator, k: int) -> LinkDraws:
+    """The draws of one send of ``k`` messages from ``rng``."""
+    loss = rng.random(k)
+    burst = rng.random(k) if params.burst_start_probability > 0.0 else _NONE
+    jitter = rng.exponential(params.jitter_mean, k)
+    duplicate = duplicate_jitter = _NONE
+    if params.duplicate_probability > 0.0:
+        duplicate = rng.random(k)
+        duplicate_jitter = rng.exponential(params.jitter_mean, k)
+    return LinkDraws(loss, burst, jitter, duplicate, duplicate_jitter)
+
+
+def link_enqueue(
+    state: LinkState,
+    link: int,
+    arrival: float,
+    sent: float,
+    payload: np.ndarray,
+    preserve_order: bool,
+) -> None:
+    """Queue one copy of ``payload`` on ``link``, arriving at ``arrival`` [s]."""
+    if preserve_order:  # never before the link's previous arrival
+        if arrival < state.last_arrival[link]:
+            arrival = state.last_arrival[link]
+        state.last_arrival[link] = arrival
+    slot = state.length[link]
+    if slot >= state.arrival.shape[1]:
+        raise SimulationError("link queue full: reserve room before sending")
+    seq = state.counter[0]
+    state.counter[0] = seq + 1
+    while slot > 0 and state.arrival[link, slot - 1] > arrival:  # behind any earlier tie
+        state.arrival[link, slot] = state.arrival[link, slot - 1]
+        state.seq[link, slot] = state.seq[link, slot - 1]
+        state.sent_at[link, slot] = state.sent_at[link, slot - 1]
+        state.payload[link, slot, :] = state.payload[link, slot - 1, :]
+        slot -= 1
+    state.arrival[link, slot] = arrival
+    state.seq[link, slot] = seq
+    state.sent_at[link, slot] = sent
+    state.payload[link, slot, :] = payload
+    state.length[link] += 1
+
+
+def links_send(
+    state: LinkState,
+    now: float,
+    links: np.ndarray,
+    payloads: np.ndarray,
+    fixed_latency: float,
+    airtime: float,
+    draws: LinkDraws,
+    loss_probability: float,
+    burst_start_probability: float,
+    burst_mean_length: float,
+    duplicate_probability: float,
+    preserve_order: bool,
+) -> None:
+    """Hand ``payloads[j]`` to link ``links[j]`` at ``now`` [s]: loss, bursts, latency,
+    duplicates and order as in the module docstring, with the random ``draws``.
+
+    The queues must have room for two more copies per link (:meth:`RadioLinks.reserve`).
+    """
+    k = links.shape[0]
+    bursts = burst_start_probability > 0.0
+    duplicates = duplicate_probability > 0.0
+    start = now + fixed_latency
+    lost = np.zeros(k, dtype=np.bool_)
+    for j in range(k):
+        i = links[j]
+        state.last_send[i] = now
+        state.sent[i] += 1
+        lost[j] = draws.loss[j] < loss_probability
+        if bursts:
+            # Gilbert-Elliott: each link's burst state changes once per message.
+            if state.in_burst[i] != 0.0:
+                burst = draws.burst[j] >= 1.0 / burst_mean_length
+            else:
+                burst = draws.burst[j] < burst_start_probability
+            state.in_burst[i] = 1.0 if burst else 0.0
+            lost[j] = lost[j] or burst
+        if lost[j]:
+            state.lost[i] += 1
+        else:
+            link_enqueue(state, i, start + draws.jitter[j], now, payloads[j], preserve_order)
+    if duplicates:
+        for j in range(k):
+            if not lost[j] and draws.duplicate[j] < duplicate_probability:
+                # The retransmission follows the first copy by one more frame and wait.
+                i = links[j]
+                again = start + draws.jitter[j] + airtime
+                again += draws.duplicate_jitter[j]
+                state.duplicated[i] += 1
+                link_enqueue(state, i, again, now, payloads[j], preserve_order)
+
+
+def link_pop(state: LinkState, link: int, now: float, payload: np.ndarray) -> bool:
+    """Take ``link``'s next copy if it has arrived by ``now`` [s]: its payload into
+    ``payload``, its latency recorded. False if none has arrived."""
+    if state.length[link] == 0 or state.arrival[link, 0] > now:
+        return False
+    if state.delivered[link] >= state.latencies.shape[1]:
+        raise SimulationError("link latency record full: reserve room before delivering")
+    payload[:] = state.payload[link, 0, :]
+    state.latencies[link, state.delivered[link]] = state.arrival[link, 0] - state.sent_at[link, 0]
+    state.delivered[link] += 1
+    n = state.length[link] - 1
+    for slot in range(n):
+        state.arrival[link, slot] = state.arrival[link, slot + 1]
+        state.seq[link, slot] = state.seq[link, slot + 1]
+        state.sent_at[link, slot] = state.sent_at[link, slot + 1]
+        state.payload[link, slot, :] = state.payload[link, slot + 1, :]
+    state.length[link] = n
+    return True
+
+
+def links_deliver(
+    state: LinkState,
+    now: float,
+    links: np.ndarray,
+    arrivals: np.ndarray,
+    seqs: np.ndarray,
+    payloads: np.ndarray,
+) -> int:
+    """Take every copy arrived by ``now`` [s], link by link, into the output arrays
+    (link, arrival [s], send order, payload); returns how many."""
+    count = 0
+    for link in range(state.length.shape[0]):
+        while state.length[link] > 0 and state.arrival[link, 0] <= now:
+            links[count] = link
+            arrivals[count] = state.arrival[link, 0]
+            seqs[count] = state.seq[link, 0]
+            link_pop(state, link, now, payloads[count])
+            count += 1
+    return count
+
+
+#: Starting room of each link's queue and latency record [copies]; both grow as needed.
+INITIAL_CAPACITY = 8
+
+
+def _grown(array: np.ndarray, capacity: int) -> np.ndarray:
+    out = np.zeros((array.shape[0], capacity, *array.shape[2:]), dtype=array.dtype)
+    out[:, : array.shape[1]] = array
+    return out
+
+
 class RadioLinks:
     """``n`` independent links of one direction (one per module), seeded by ``rng``.
 
     Each link has its own loss and burst state, its own order and its own
     statistics; the random draws of a batch of sends come from ``rng`` at once,
     which is what makes twelve links cost about as much as one.
+
+    Payloads are any objects by default; with ``payload_width`` they are rows of
+    that many floats (what the twin's kernel sends), and :meth:`deliver` gives
+    them back as arrays. The state is :attr:`state` (a :class:`LinkState`), worked
+    on by the plain functions above, compiled.
     """
 
-    def __init__(self, params: LinkParams, n: int, rng: np.random.Generator) -> None:
+    def __init__(
+        self,
+        params: LinkParams,
+        n: int,
+        rng: np.random.Generator,
+        payload_width: int | None = None,
+    ) -> None:
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise SimulationParameterError(f"number of links must be an integer >= 1, got {n!r}")
         self.params = params
-        self.n = int(n)
+        self.n = n = int(n)
         self._rng = rng
-        self._all = np.arange(self.n)
-        # One queue for every link: (arrival, seq, link, sent, payload). Arrivals of one
-        # link never tie out of order: seq breaks ties in send order.
-        self._queue: list[tuple[float, int, int, float, Any]] = []
-        self._seq = 0
-        self._last_send = np.full(self.n, -math.inf)
-        self._last_arrival = [-math.inf] * self.n  # per link, for preserve_order
-        self._in_burst = np.zeros(self.n, dtype=bool)
-        self._bursting = False  # any link in a burst
-        self._sent = np.zeros(self.n, dtype=np.int64)
-        self._lost = np.zeros(self.n, dtype=np.int64)
-        self._duplicated = np.zeros(self.n, dtype=np.int64)
-        self._latencies: list[list[float]] = [[] for _ in range(self.n)]
+        self._objects: dict[int, Any] | None = {} if payload_width is None else None
+        self._next_object = 0
+        c = INITIAL_CAPACITY
+        self.state = LinkState(
+            arrival=np.zeros((n, c)),
+            seq=np.zeros((n, c), dtype=np.int64),
+            sent_at=np.zeros((n, c)),
+            payload=np.zeros((n, c, payload_width or 1)),
+            length=np.zeros(n, dtype=np.int64),
+            counter=np.zeros(1, dtype=np.int64),
+            last_send=np.full(n, -math.inf),
+            last_arrival=np.full(n, -math.inf),
+            in_burst=np.zeros(n),
+            sent=np.zeros(n, dtype=np.int64),
+            lost=np.zeros(n, dtype=np.int64),
+            duplicated=np.zeros(n, dtype=np.int64),
+            delivered=np.zeros(n, dtype=np.int64),
+            latencies=np.zeros((n, c)),
+        )
+        self.draws = np.zeros((0, 5, n))
+        self.draw_cursor = np.zeros(1, dtype=np.int64)
+        self._send = FastCall(links_send)
+
+    def reserve(self, sends: int) -> None:
+        """Make room for ``sends`` more sends to every link (two copies each, at most)."""
+        s = self.state
+        queued = int(s.length.max()) + 2 * sends
+        if queued > s.arrival.shape[1]:
+            size = max(queued, 2 * s.arrival.shape[1])
+            self.state = s = s._replace(
+                arrival=_grown(s.arrival, size),
+                seq=_grown(s.seq, size),
+                sent_at=_grown(s.sent_at, size),
+                payload=_grown(s.payload, size),
+            )
+        delivered = int((s.delivered + s.length).max()) + 2 * sends
+        if delivered > s.latencies.shape[1]:
+            size = max(delivered, 2 * s.latencies.shape[1])
+            self.state = s._replace(latencies=_grown(s.latencies, size))
+
+    def draws_for(self, sends: int) -> np.ndarray:
+        """Draws of sends to every link, (rows, 5, n) in :class:`LinkDraws` order, with at
+        least ``sends`` rows left from :attr:`draw_cursor` (drawn ahead, in send order)."""
+        left = self.draws.shape[0] - int(self.draw_cursor[0])
+        if left < sends:
+            rows = [
+                np.array(draw_send_row(self.params, self._rng, self.n))
+                for _ in range(max(sends, 64))
+            ]
+            self.draws = np.concatenate([self.draws[int(self.draw_cursor[0]) :], rows])
+            self.draw_cursor[0] = 0
+        return self.draws
 
     def send(
         self,
         now: float,
-        payloads: Sequence[Any],
+        payloads: Sequence[Any] | np.ndarray,
         size_bytes: int,
         links: Sequence[int] | np.ndarray | None = None,
     ) -> None:
@@ -203,7 +459,7 @@ class RadioLinks:
         """
         p = self.params
         now = finite(now, "send time")
-        index = self._all if links is None else np.asarray(links, dtype=np.intp)
+        index = np.arange(self.n) if links is None else np.asarray(links, dtype=np.int64)
         if len(payloads) != index.size or (links is not None and len(set(links)) != index.size):
             raise SimulationParameterError(
                 f"{len(payloads)} payloads for links {index.tolist()}: give one payload per "
@@ -219,89 +475,95 @@ class RadioLinks:
             )
         if index.size == 0:
             return
-        every = links is None  # whole-array operations, cheaper than indexing
-        last_send = self._last_send if every else self._last_send[index]
-        if last_send.max() > now:
+        if index.min() < 0 or index.max() >= self.n:
+            raise SimulationParameterError(f"links must be in 0..{self.n - 1}, got {links!r}")
+        last_send = self.state.last_send[index].max()
+        if last_send > now:
             raise SimulationParameterError(
-                f"send time {now} is before a previous send ({last_send.max()}); "
+                f"send time {now} is before a previous send ({last_send}); "
                 "time must not go backwards"
             )
-        if every:
-            self._last_send.fill(now)
-            self._sent += 1
+        if self._objects is None:
+            rows = np.asarray(payloads, dtype=float).reshape(index.size, -1)
         else:
-            self._last_send[index] = now
-            self._sent[index] += 1
-        rng = self._rng
-        k = index.size
-        lost = rng.random(k) < p.loss_probability
-        if p.burst_start_probability > 0.0 or self._bursting:
-            # Gilbert-Elliott: each link's burst state changes once per message.
-            draw = rng.random(k)
-            was = self._in_burst[index]
-            burst = np.where(was, draw >= 1.0 / p.burst_mean_length,
-                             draw < p.burst_start_probability)  # fmt: skip
-            self._in_burst[index] = burst
-            self._bursting = bool(self._in_burst.any())
-            lost |= burst
-        arrival = now + p.fixed_latency(size_bytes) + rng.exponential(p.jitter_mean, k)
-        duplicate = (
-            rng.random(k) < p.duplicate_probability if p.duplicate_probability > 0.0 else None
-        )
-        kept = payloads
-        if np.count_nonzero(lost):
-            np.add.at(self._lost, index[lost], 1)
-            keep = ~lost
-            arrival, index = arrival[keep], index[keep]
-            kept = [payloads[j] for j in np.flatnonzero(keep).tolist()]
-            duplicate = None if duplicate is None else duplicate[keep]
-        self._enqueue(now, arrival, index, kept)
-        if duplicate is not None and duplicate.any():
-            # The retransmission follows the first copy by one more frame and wait.
-            again = arrival[duplicate] + p.airtime(size_bytes)
-            again += rng.exponential(p.jitter_mean, again.size)
-            np.add.at(self._duplicated, index[duplicate], 1)
-            copies = [kept[j] for j in np.flatnonzero(duplicate).tolist()]
-            self._enqueue(now, again, index[duplicate], copies)
+            first = self._next_object
+            rows = np.arange(first, first + index.size, dtype=float).reshape(-1, 1)
+            for j, payload in enumerate(payloads):
+                self._objects[first + j] = payload
+            self._next_object += index.size
+        self.send_rows(now, index, rows, size_bytes)
 
-    def _enqueue(self, sent: float, arrival: np.ndarray, index: np.ndarray, payloads) -> None:
-        """Queue one copy of ``payloads[j]`` on link ``index[j]`` arriving at ``arrival[j]``."""
-        queue, seq, push = self._queue, self._seq, heapq.heappush
-        last = self._last_arrival if self.params.preserve_order else None
-        for t, i, payload in zip(arrival.tolist(), index.tolist(), payloads, strict=True):
-            if last is not None:  # never before the link's previous arrival
-                if t < last[i]:
-                    t = last[i]
-                last[i] = t
-            push(queue, (t, seq, i, sent, payload))
-            seq += 1
-        self._seq = seq
+    def send_rows(self, now: float, links: np.ndarray, rows: np.ndarray, size_bytes: int) -> None:
+        """:meth:`send` of float payloads ``rows`` (k, width) to ``links`` (int64), unchecked."""
+        p = self.params
+        self.reserve(1)
+        self._send(
+            self.state,
+            now,
+            links,
+            rows,
+            p.fixed_latency(size_bytes),
+            p.airtime(size_bytes),
+            draw_send(p, self._rng, links.size),
+            *_send_constants(p),
+        )
 
     def deliver(self, now: float) -> list[tuple[int, Any]]:
         """``(link, payload)`` of the copies arrived by ``now`` [s], in arrival order."""
-        out = []
-        queue = self._queue
-        latencies = self._latencies
-        while queue and queue[0][0] <= now:
-            arrival, _, link, sent, payload = heapq.heappop(queue)
-            latencies[link].append(arrival - sent)
-            out.append((link, payload))
+        s = self.state
+        total = int(s.length.sum())
+        if total == 0 or s.arrival[s.length > 0, 0].min() > now:
+            return []
+        links = np.empty(total, dtype=np.int64)
+        arrivals = np.empty(total)
+        seqs = np.empty(total, dtype=np.int64)
+        payloads = np.empty((total, s.payload.shape[2]))
+        count = compiled(links_deliver)(s, now, links, arrivals, seqs, payloads)
+        order = np.lexsort((seqs[:count], arrivals[:count]))
+        if self._objects is None:
+            return [(int(links[j]), payloads[j].copy()) for j in order]
+        objects = self._objects
+        out = [(int(links[j]), objects[int(payloads[j, 0])]) for j in order]
+        # A payload's copies (duplicates) share its key: drop the keys no copy in flight holds.
+        queued = [s.payload[i, : s.length[i], 0] for i in range(self.n) if s.length[i]]
+        oldest = min(float(q.min()) for q in queued) if queued else math.inf
+        while objects and next(iter(objects)) < oldest:
+            del objects[next(iter(objects))]
         return out
 
     def next_arrival(self) -> float:
         """Arrival time of the next copy in flight on any link [s] (inf if none)."""
-        return self._queue[0][0] if self._queue else math.inf
+        s = self.state
+        queued = s.length > 0
+        return float(s.arrival[queued, 0].min()) if queued.any() else math.inf
 
     def statistics(self, link: int) -> LinkStatistics:
         """Counts and latencies of link ``link`` so far."""
         if not 0 <= link < self.n:
             raise SimulationParameterError(f"link must be in 0..{self.n - 1}, got {link!r}")
-        latencies = np.array(self._latencies[link])
+        s = self.state
+        delivered = int(s.delivered[link])
         return LinkStatistics(
-            sent=int(self._sent[link]),
-            delivered=latencies.size,
-            lost=int(self._lost[link]),
-            duplicated=int(self._duplicated[link]),
-            in_flight=sum(1 for item in self._queue if item[2] == link),
-            latencies=latencies,
+            sent=int(s.sent[link]),
+            delivered=delivered,
+            lost=int(s.lost[link]),
+            duplicated=int(s.duplicated[link]),
+            in_flight=int(s.length[link]),
+            latencies=s.latencies[link, :delivered].copy(),
         )
+
+
+def draw_send_row(params: LinkParams, rng: np.random.Generator, n: int) -> list[np.ndarray]:
+    """:func:`draw_send` for every one of ``n`` links as five rows (empty ones as zeros)."""
+    return [row if row.size else np.zeros(n) for row in draw_send(params, rng, n)]
+
+
+def _send_constants(p: LinkParams) -> tuple[float, float, float, float, bool]:
+    """The parameters :func:`links_send` takes after the draws."""
+    return (
+        p.loss_probability,
+        p.burst_start_probability,
+        p.burst_mean_length,
+        p.duplicate_probability,
+        p.preserve_order,
+    )

@@ -1,19 +1,24 @@
 """The member module's sensors: an HX711 load cell and a quadrature tooth counter.
 
-Both models are vectorised over the members and seeded with a
-``numpy.random.Generator``. They output what the hardware gives the module
-logic (raw ADC counts, a quadrature count), not physical units: converting to
-newtons and metres, and taring, is the module logic's job, as on the ESP32.
+Each model is a plain function over the members' arrays (the digital twin's
+kernel compiles them, see :mod:`vtt.sim.compile`) and a class that owns the
+arrays, seeded with a ``numpy.random.Generator``. They output what the hardware
+gives the module logic (raw ADC counts, a quadrature count), not physical units:
+converting to newtons and metres, and taring, is the module logic's job, as on
+the ESP32.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
+from vtt.errors import SimulationError
 from vtt.sim.checks import SimulationParameterError, finite, non_negative, positive
+from vtt.sim.compile import compiled
 from vttmod.sensing import (
     COUNTS_PER_TOOTH,
     HX711_MAX,
@@ -91,6 +96,68 @@ class LoadCellReading(NamedTuple):
     fresh: np.ndarray
 
 
+#: Conversions' noise drawn ahead at once, per refill [conversions of every member].
+NOISE_BATCH = 256
+
+
+def load_cell_conversion(
+    force: float, noise: float, noise_std: float, scale: float, offset: float
+) -> int:
+    """One HX711 conversion of ``force`` [N]: noisy (``noise`` a standard normal draw),
+    quantised, saturated to the 24-bit range [raw counts]."""
+    analog = noise_std * noise
+    analog += force
+    analog *= scale
+    analog += offset
+    analog = math.floor(analog)
+    if analog > HX711_MAX:
+        analog = HX711_MAX
+    if analog < HX711_MIN:
+        analog = HX711_MIN
+    return int(analog)
+
+
+def load_cells_update(
+    now: float,
+    force: np.ndarray,
+    offset: np.ndarray,
+    next_sample_time: np.ndarray,
+    sample_time: np.ndarray,
+    counts: np.ndarray,
+    fresh: np.ndarray,
+    period: float,
+    noise_std: float,
+    scale: float,
+    noise: np.ndarray,
+    cursor: np.ndarray,
+) -> None:
+    """:meth:`LoadCell.update` on the arrays: the conversions due by ``now`` [s] of the
+    true ``force`` [N] replace ``counts`` and ``sample_time``; ``fresh`` marks them.
+
+    When any member is due, every member's noise comes from row ``cursor[0]`` of
+    ``noise`` (one standard normal per member), and the cursor moves on: the draws
+    of the array model this replaced, in the same order.
+    """
+    due = False
+    for i in range(force.shape[0]):
+        fresh[i] = next_sample_time[i] <= now
+        due = due or fresh[i]
+    if not due:
+        return
+    row = cursor[0]
+    if row >= noise.shape[0]:
+        raise SimulationError("load-cell noise used up: draw it ahead (LoadCell.noise_for)")
+    cursor[0] = row + 1
+    for i in range(force.shape[0]):
+        if fresh[i]:
+            # Only the latest conversion survives when several fell due since the last call.
+            missed = math.floor((now - next_sample_time[i]) / period)
+            latest = next_sample_time[i] + missed * period
+            sample_time[i] = latest
+            next_sample_time[i] = latest + period
+            counts[i] = load_cell_conversion(force[i], noise[row, i], noise_std, scale, offset[i])
+
+
 class LoadCell:
     """The HX711s of ``n_members`` members: free-running conversions, sample and hold.
 
@@ -101,6 +168,10 @@ class LoadCell:
     latest is kept, as the HX711 overwrites its output register.
     The digital filter's settling (4 conversions after a step, datasheet) is
     not modelled: each conversion is a point sample.
+
+    The arrays (``offset``, ``next_sample_time``, ``counts``, ``sample_time``,
+    ``fresh``, the noise drawn ahead and its ``cursor``) are what the twin's kernel
+    updates in place; :meth:`noise_for` draws more noise ahead when it runs low.
     """
 
     def __init__(
@@ -116,39 +187,56 @@ class LoadCell:
         self._rng = rng
         self.offset = params.offset + params.offset_std * rng.standard_normal(n_members)
         self.next_sample_time = start_time + params.period * rng.uniform(0.0, 1.0, n_members)
-        self._counts = np.zeros(n_members, dtype=np.int64)
-        self._time = np.full(n_members, np.nan)
+        self.counts = np.zeros(n_members, dtype=np.int64)
+        self.sample_time = np.full(n_members, np.nan)
+        self.fresh = np.zeros(n_members, dtype=np.bool_)
+        self.noise = np.zeros((0, n_members))
+        self.cursor = np.zeros(1, dtype=np.int64)
+
+    def noise_for(self, updates: int) -> np.ndarray:
+        """The noise rows, with at least ``updates`` left from the cursor (drawn ahead)."""
+        left = self.noise.shape[0] - int(self.cursor[0])
+        if left < updates:
+            more = self._rng.standard_normal((max(NOISE_BATCH, updates), self.offset.size))
+            self.noise = np.concatenate([self.noise[int(self.cursor[0]) :], more])
+            self.cursor[0] = 0
+        return self.noise
 
     def update(self, now: float, force: np.ndarray) -> LoadCellReading:
         """Advance to ``now`` [s] with the true member forces [N] (positive compression)."""
-        due = self.next_sample_time <= now
-        if due.any():
-            # Every member is converted and the members not due keep their register: fewer
-            # operations on a dozen members than picking the due ones out first.
-            period = self.params.period
-            # Only the latest conversion survives when several fell due since the last call.
-            missed = np.floor((now - self.next_sample_time) / period)
-            latest = self.next_sample_time + missed * period
-            self._time = np.where(due, latest, self._time)
-            self.next_sample_time = np.where(due, latest + period, self.next_sample_time)
-            self._counts = np.where(
-                due, self.raw_counts(np.asarray(force, dtype=float)), self._counts
-            )
-        return LoadCellReading(self._counts, self._time, due)
+        p = self.params
+        force = np.ascontiguousarray(force, dtype=float)
+        compiled(load_cells_update)(
+            now,
+            force,
+            self.offset,
+            self.next_sample_time,
+            self.sample_time,
+            self.counts,
+            self.fresh,
+            p.period,
+            p.noise_std,
+            p.scale,
+            self.noise_for(1),
+            self.cursor,
+        )
+        return LoadCellReading(self.counts.copy(), self.sample_time.copy(), self.fresh.copy())
 
     def raw_counts(
         self, force: np.ndarray, members: np.ndarray | slice = slice(None)
     ) -> np.ndarray:
-        """One conversion of ``force`` [N] for ``members``: noisy, quantised, saturated."""
+        """One conversion now of ``force`` [N] for ``members``, outside the free-running
+        clock (a bench reading): noisy, quantised, saturated."""
         p = self.params
-        analog = p.noise_std * self._rng.standard_normal(np.shape(force))
-        analog += force
-        analog *= p.scale
-        analog += self.offset[members]
-        np.floor(analog, out=analog)
-        np.minimum(analog, HX711_MAX, out=analog)
-        np.maximum(analog, HX711_MIN, out=analog)
-        return analog.astype(np.int64)
+        force = np.asarray(force, dtype=float)
+        noise = self._rng.standard_normal(np.shape(force))
+        offset = np.broadcast_to(self.offset[members], force.shape)
+        convert = compiled(load_cell_conversion)
+        out = [
+            convert(f, z, p.noise_std, p.scale, o)
+            for f, z, o in zip(force.flat, noise.flat, offset.flat, strict=True)
+        ]
+        return np.array(out, dtype=np.int64).reshape(force.shape)
 
 
 @dataclass(frozen=True)
@@ -197,6 +285,21 @@ def quadrature_channels(position: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return a, b
 
 
+def tooth_counts(
+    length: np.ndarray,
+    reference_length: np.ndarray,
+    fraction: np.ndarray,
+    length_per_count: float,
+    initial_count: int,
+    out: np.ndarray,
+) -> None:
+    """:meth:`ToothCounter.count` on the arrays: each counter's value [counts] into ``out``,
+    the members at ``length`` [m]."""
+    for i in range(length.shape[0]):
+        moved = length[i] - reference_length[i]
+        out[i] = int(math.floor(moved / length_per_count + fraction[i])) + initial_count
+
+
 class ToothCounter:
     """The quadrature counters (ESP32 PCNT, 4x decoding) of ``n_members`` members.
 
@@ -215,18 +318,27 @@ class ToothCounter:
         self.params = params
         self.reference_length = np.array(initial_length, dtype=float)
         n = self.reference_length.shape
-        self._fraction = rng.uniform(0.0, 1.0, n)
+        self.fraction = rng.uniform(0.0, 1.0, n)
         self._state = rng.integers(0, COUNTS_PER_TOOTH, n)
-
-    def _position(self, length: np.ndarray) -> np.ndarray:
-        """Quadrature edges passed since power-on (signed, integer)."""
-        moved = np.asarray(length, dtype=float) - self.reference_length
-        return np.floor(moved / self.params.length_per_count + self._fraction).astype(np.int64)
 
     def count(self, length: np.ndarray) -> np.ndarray:
         """The counter's value [counts] with the members at ``length`` [m]."""
-        return self._position(length) + self.params.initial_count
+        length = np.ascontiguousarray(
+            np.broadcast_to(np.asarray(length, dtype=float), self.reference_length.shape)
+        )
+        out = np.empty(length.shape, dtype=np.int64)
+        p = self.params
+        compiled(tooth_counts)(
+            length.reshape(-1),
+            self.reference_length.reshape(-1),
+            self.fraction.reshape(-1),
+            p.length_per_count,
+            int(p.initial_count),
+            out.reshape(-1),
+        )
+        return out
 
     def channels(self, length: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The photointerrupters' outputs (A, B) with the members at ``length`` [m]."""
-        return quadrature_channels(self._position(length) + self._state)
+        position = self.count(length) - self.params.initial_count
+        return quadrature_channels(position + self._state)

@@ -11,11 +11,13 @@ run for NaN, runaway speeds and MuJoCo's own warnings.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import mujoco
 import numpy as np
 
 from vtt.errors import DivergenceError, SimulationError, UnstableTimestepError
+from vtt.sim.compile import FastCall
 from vtt.sim.mjcf import SceneIndex
 from vtt.sim.scene import Scene
 
@@ -28,6 +30,41 @@ SAFETY = 0.5
 MAX_SPEED = 20.0
 
 _DIVERGENCE_WARNINGS = ("mjWARN_BADQACC", "mjWARN_BADQPOS", "mjWARN_BADQVEL")
+
+
+class StateView(NamedTuple):
+    """What the monitor's quick look reads: views of a MuJoCo data's arrays and its own.
+
+    Attributes:
+        qpos, qvel, act: The state (views).
+        warnings: MuJoCo's warning counters (a view of ``data.warning.number``).
+        known_warnings: The counters at the last check (a copy).
+    """
+
+    qpos: np.ndarray
+    qvel: np.ndarray
+    act: np.ndarray
+    warnings: np.ndarray
+    known_warnings: np.ndarray
+
+
+def looks_healthy(view: StateView, max_speed: float) -> bool:
+    """The quick look: no new MuJoCo warning, a finite state, no speed beyond
+    ``max_speed`` [m/s]. Sums, not the details: each is finite only if every term is,
+    and the sum of all the squared speeds bounds each body's, so False only says
+    :meth:`DivergenceMonitor.check` should look closer."""
+    for i in range(view.warnings.shape[0]):
+        if view.warnings[i] > view.known_warnings[i]:
+            return False
+    speed2 = 0.0
+    for v in view.qvel:
+        speed2 += v * v
+    total = speed2
+    for q in view.qpos:
+        total += q * q
+    for a in view.act:
+        total += a * a
+    return math.isfinite(total) and speed2 <= max_speed * max_speed
 
 
 def stiffness_matrix(scene: Scene) -> np.ndarray:
@@ -129,31 +166,35 @@ class DivergenceMonitor:
             self._dofs[row, : len(dofs)] = dofs
         self._member_names = index.member_names
         self._actuators = index.member_actuators
-        self._warnings = self._warning_counts(data)
+        self._warnings = data.warning.number.copy()
+        self.view = StateView(data.qpos, data.qvel, data.act, data.warning.number, self._warnings)
+        self._look = FastCall(looks_healthy)
         self._last_good_time = float(data.time)
 
-    @staticmethod
-    def _warning_counts(data: mujoco.MjData) -> np.ndarray:
-        return data.warning.number.copy()
+    @property
+    def max_speed(self) -> float:
+        """Speed beyond which a run counts as diverged [m/s]."""
+        return self._max_speed
+
+    def passed(self, data: mujoco.MjData) -> None:
+        """Note that :func:`looks_healthy` of :attr:`view` found nothing (the twin's kernel
+        makes the quick look itself)."""
+        self._last_good_time = float(data.time)
 
     def check(self, data: mujoco.MjData) -> None:
         """Raise if the run has diverged or MuJoCo has warned since the last check."""
+        # The quick look first; the detailed one runs only when it fails.
+        if self._look(self.view, self._max_speed):
+            self._last_good_time = float(data.time)
+            return
         counts = data.warning.number
         if (counts > self._warnings).any():
             self._raise_warning(data, counts.copy())
-        # Cheap sums first: each is finite only if every term is, and the sum of all the
-        # squared speeds bounds each body's. The detailed look runs only when they fail.
-        qvel = data.qvel
-        speed2 = float(qvel @ qvel)
-        health = speed2 + float(data.qpos @ data.qpos) + float(data.act @ data.act)
-        if math.isfinite(health) and speed2 <= self._max_speed**2:
-            self._last_good_time = float(data.time)
-            return
         self._check_state(data)
 
     def _raise_warning(self, data: mujoco.MjData, counts: np.ndarray) -> None:
         new = np.flatnonzero(counts > self._warnings)
-        self._warnings = counts
+        self._warnings[:] = counts
         names = [mujoco.mjtWarning(int(i)).name for i in new]
         kind = DivergenceError if any(n in _DIVERGENCE_WARNINGS for n in names) else SimulationError
         raise kind(

@@ -1,0 +1,314 @@
+"""The digital twin's per-period work in one compiled call per control tick.
+
+One call of :func:`twin_advance` runs a whole control tick (or any number of
+module periods): radio deliveries to the modules, every module's logic
+(:func:`vttmod.module.module_tick`, the firmware's own source), the state reports
+and their radio link, the actuators, the joints' load-dependent friction,
+MuJoCo's ``mj_step`` and the sensors. :func:`plant_period` is the plant's part
+alone (for the emulator, which runs the real firmware between periods).
+
+Everything here is a plain function over arrays, compiled with numba by
+:func:`vtt.sim.compile.compiled`, and runnable interpreted
+(``NUMBA_DISABLE_JIT=1``), which is its readable reference. The random draws
+are made in Python, ahead, from the same generators in the same order as one
+draw per event would be (the sensors' noise, the radio's draws), so a run is
+the same whichever way it executes. Later physics (friction laws, radio
+contention, ground contact) belongs inside these functions.
+
+``mj_step`` is called from inside: bound by name to MuJoCo's own library
+(llvmlite's ``add_symbol`` and an external function declaration, which numba
+can cache; a ctypes call could not be cached). This bypasses the Python
+bindings' error handler: MuJoCo's warnings still land in ``data.warning``,
+which the caller checks after every call (:class:`vtt.sim.stability.DivergenceMonitor`).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import glob
+import os
+from typing import Any, NamedTuple
+
+import mujoco
+import numba
+import numpy as np
+from llvmlite import binding
+from numba import types
+
+from vtt.errors import SimulationError
+from vtt.sim.actuator import member_extension_rate
+from vtt.sim.link import LinkDraws, LinkState, link_pop, links_send
+from vtt.sim.sensors import load_cells_update, tooth_counts
+from vtt.sim.stability import StateView, looks_healthy
+from vttmod.module import module_command, module_report, module_tick
+
+
+def _libmujoco() -> ctypes.CDLL:
+    """MuJoCo's shared library, the one the Python bindings loaded."""
+    folder = os.path.dirname(mujoco.__file__)
+    found = sorted(glob.glob(os.path.join(folder, "libmujoco.so*")))
+    found += sorted(glob.glob(os.path.join(folder, "libmujoco*.dylib")))
+    found += sorted(glob.glob(os.path.join(folder, "mujoco.dll")))
+    if not found:
+        raise ImportError(f"MuJoCo's shared library is not in {folder}")
+    return ctypes.CDLL(found[0])
+
+
+_LIBMUJOCO = _libmujoco()
+
+mj_step: Any
+if numba.config.DISABLE_JIT:  # type: ignore[attr-defined]  # numba sets its config at run time
+
+    def mj_step(model: int, data: int) -> None:
+        """``mj_step`` of the model and data at these addresses (interpreted runs)."""
+        _LIBMUJOCO.mj_step(ctypes.c_void_p(model), ctypes.c_void_p(data))
+
+else:
+    binding.add_symbol("mj_step", ctypes.cast(_LIBMUJOCO.mj_step, ctypes.c_void_p).value)
+    # void mj_step(const mjModel*, mjData*); the pointers are passed as addresses.
+    mj_step = types.ExternalFunction("mj_step", types.void(types.uintp, types.uintp))
+
+# Indices of PlantArrays.constants.
+C_STALL_FORCE = 0  # [N]
+C_FREE_SPEED = 1  # [m/s]
+C_BREAKAWAY_PWM = 2  # [PWM]
+C_FRICTION_COEFFICIENT = 3  # joint friction per newton of member force [1]
+C_MODULE_PERIOD = 4  # [s]
+C_PHYSICS_STEPS = 5  # MuJoCo steps per module period
+C_CELL_PERIOD = 6  # [s]
+C_CELL_NOISE_STD = 7  # [N]
+C_CELL_SCALE = 8  # [counts/N]
+C_LENGTH_PER_COUNT = 9  # [m]
+C_INITIAL_COUNT = 10  # [counts]
+CONSTANTS = 11
+
+
+class PlantArrays(NamedTuple):
+    """Everything :func:`plant_period` reads and writes, one entry per member (M,) unless said.
+
+    The MuJoCo arrays are views of the model's and data's own memory.
+
+    Attributes:
+        ctrl, actuator_force, ten_length, frictionloss: MuJoCo's (views).
+        actuators, tendons: Each member's actuator and tendon id.
+        pwm: Held motor command [PWM].
+        forces, lengths: Member forces [N] and lengths [m] at the last sensing.
+        l_min, l_max: Length limits [m].
+        base_frictionloss: The joints' friction without load [N].
+        clock: Plant time [s], (1,).
+        cell_offset, cell_next, cell_time, cell_counts, cell_fresh, noise, noise_cursor:
+            The load cells' (:class:`vtt.sim.sensors.LoadCell`).
+        tooth_reference, tooth_fraction, tooth_counts: The tooth counters'.
+        constants: The ``C_*`` values.
+    """
+
+    ctrl: np.ndarray
+    actuator_force: np.ndarray
+    ten_length: np.ndarray
+    frictionloss: np.ndarray
+    actuators: np.ndarray
+    tendons: np.ndarray
+    pwm: np.ndarray
+    forces: np.ndarray
+    lengths: np.ndarray
+    l_min: np.ndarray
+    l_max: np.ndarray
+    base_frictionloss: np.ndarray
+    clock: np.ndarray
+    cell_offset: np.ndarray
+    cell_next: np.ndarray
+    cell_time: np.ndarray
+    cell_counts: np.ndarray
+    cell_fresh: np.ndarray
+    noise: np.ndarray
+    noise_cursor: np.ndarray
+    tooth_reference: np.ndarray
+    tooth_fraction: np.ndarray
+    tooth_counts: np.ndarray
+    constants: np.ndarray
+
+
+def plant_sense(plant: PlantArrays) -> None:
+    """Member forces and lengths from MuJoCo, then the load cells and tooth counters."""
+    c = plant.constants
+    for i in range(plant.forces.shape[0]):
+        plant.forces[i] = plant.actuator_force[plant.actuators[i]]
+        plant.lengths[i] = plant.ten_length[plant.tendons[i]]
+    load_cells_update(
+        plant.clock[0],
+        plant.forces,
+        plant.cell_offset,
+        plant.cell_next,
+        plant.cell_time,
+        plant.cell_counts,
+        plant.cell_fresh,
+        c[C_CELL_PERIOD],
+        c[C_CELL_NOISE_STD],
+        c[C_CELL_SCALE],
+        plant.noise,
+        plant.noise_cursor,
+    )
+    tooth_counts(
+        plant.lengths,
+        plant.tooth_reference,
+        plant.tooth_fraction,
+        c[C_LENGTH_PER_COUNT],
+        int(c[C_INITIAL_COUNT]),
+        plant.tooth_counts,
+    )
+
+
+def plant_period(model: int, data: int, plant: PlantArrays) -> None:
+    """One module period with the PWM held: actuator rates, the joints' friction from the
+    member forces, ``mj_step`` the period's physics steps, then the sensors."""
+    c = plant.constants
+    for i in range(plant.pwm.shape[0]):
+        plant.ctrl[plant.actuators[i]] = member_extension_rate(
+            plant.pwm[i],
+            plant.forces[i],
+            plant.lengths[i],
+            plant.l_min[i],
+            plant.l_max[i],
+            c[C_STALL_FORCE],
+            c[C_FREE_SPEED],
+            c[C_BREAKAWAY_PWM],
+        )
+    coefficient = c[C_FRICTION_COEFFICIENT]
+    if coefficient != 0.0:  # load-dependent joint friction, held over the period
+        for i in range(plant.forces.shape[0]):
+            friction = abs(plant.forces[i]) * coefficient
+            plant.frictionloss[plant.tendons[i]] = friction + plant.base_frictionloss[i]
+    for _ in range(int(c[C_PHYSICS_STEPS])):
+        mj_step(model, data)
+    plant.clock[0] += c[C_MODULE_PERIOD]
+    plant_sense(plant)
+
+
+class ModuleArrays(NamedTuple):
+    """The simulated modules and what the host last received from them.
+
+    Attributes:
+        modules: Each module's flat state (vttmod.module's ``M_*``), (M, MODULE_SIZE).
+        loops: Each module's loop state (vttmod.member_loop's ``L_*``), (M, LOOP_SIZE).
+        host: The host's latest report of each module, vttmod.module.REPORT_FIELDS, (M, 6).
+        host_changed: 1 where ``host`` changed since the flag was cleared, (M,).
+        ticks: Module periods run so far, (1,).
+    """
+
+    modules: np.ndarray
+    loops: np.ndarray
+    host: np.ndarray
+    host_changed: np.ndarray
+    ticks: np.ndarray
+
+
+class LinkSettings(NamedTuple):
+    """The radio's constants for the kernel (see :class:`vtt.sim.link.LinkParams`).
+
+    Attributes:
+        ideal: No radio: commands and reports reach their end at once.
+        report_every: Module periods between two state reports.
+        fixed_latency, airtime: Of one state frame [s].
+        loss_probability, burst_start_probability, burst_mean_length,
+        duplicate_probability, preserve_order: As in LinkParams.
+    """
+
+    ideal: bool
+    report_every: int
+    fixed_latency: float
+    airtime: float
+    loss_probability: float
+    burst_start_probability: float
+    burst_mean_length: float
+    duplicate_probability: float
+    preserve_order: bool
+
+
+def twin_advance(
+    periods: int,
+    model: int,
+    data: int,
+    plant: PlantArrays,
+    twin: ModuleArrays,
+    down: LinkState,
+    up: LinkState,
+    up_draws: np.ndarray,
+    up_draw_cursor: np.ndarray,
+    radio: LinkSettings,
+    watch: StateView,
+    max_speed: float,
+) -> bool:
+    """``periods`` module periods of the whole twin; then the divergence monitor's quick
+    look (:func:`vtt.sim.stability.looks_healthy`), whose answer it returns.
+
+    Each period: the commands arrived by now reach their modules; every module ticks
+    on its sensors' readings and sets its PWM; every ``report_every`` periods each
+    module reports its state (over the up link, whose draws come from row
+    ``up_draw_cursor[0]`` of ``up_draws``); the reports arrived by now update the
+    host's view (a stale duplicate is dropped); then :func:`plant_period`.
+    """
+    m = plant.pwm.shape[0]
+    command = np.zeros(down.payload.shape[2])
+    report = np.zeros((m, twin.host.shape[1]))
+    received = np.zeros(twin.host.shape[1])
+    everyone = np.arange(m)
+    for _ in range(periods):
+        now = plant.clock[0]
+        if not radio.ideal:
+            for i in range(m):
+                while link_pop(down, i, now, command):
+                    module_command(
+                        twin.modules[i], twin.loops[i], command[0], command[1], command[2]
+                    )
+        for i in range(m):
+            plant.pwm[i] = module_tick(
+                twin.modules[i],
+                twin.loops[i],
+                now,
+                float(plant.cell_counts[i]),
+                float(plant.tooth_counts[i]),
+            )
+        twin.ticks[0] += 1
+        if twin.ticks[0] % radio.report_every == 0:
+            for i in range(m):
+                module_report(twin.modules[i], twin.loops[i], report[i])
+            if radio.ideal:
+                twin.host[:, :] = report
+                twin.host_changed[:] = 1
+            else:
+                if up_draw_cursor[0] >= up_draws.shape[0]:
+                    raise SimulationError("radio draws used up: draw them ahead (draws_for)")
+                row = up_draws[up_draw_cursor[0]]
+                up_draw_cursor[0] += 1
+                draws = LinkDraws(row[0], row[1], row[2], row[3], row[4])
+                links_send(
+                    up,
+                    now,
+                    everyone,
+                    report,
+                    radio.fixed_latency,
+                    radio.airtime,
+                    draws,
+                    radio.loss_probability,
+                    radio.burst_start_probability,
+                    radio.burst_mean_length,
+                    radio.duplicate_probability,
+                    radio.preserve_order,
+                )
+        if not radio.ideal:
+            for i in range(m):
+                while link_pop(up, i, now, received):
+                    if received[5] >= twin.host[i, 5]:  # drop stale duplicates
+                        twin.host[i, :] = received
+                        twin.host_changed[i] = 1
+        plant_period(model, data, plant)
+    return looks_healthy(watch, max_speed)
+
+
+def command_modules(twin: ModuleArrays, members: np.ndarray, commands: np.ndarray) -> None:
+    """Commands (mode, set point, rate) straight to ``members`` (an ideal link, or stop)."""
+    for j in range(members.shape[0]):
+        i = members[j]
+        module_command(
+            twin.modules[i], twin.loops[i], commands[j, 0], commands[j, 1], commands[j, 2]
+        )
