@@ -20,8 +20,9 @@ from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
 from vtt.errors import ControlError, VttError
 from vtt.signals import Command, MemberCommand, Observation
-from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
+from vtt.truss.kinematics import lengths_from_positions
 from vtt.truss.model import Truss
+from vtt.truss.small import SmallNodeStatics, small_forward_kinematics
 from vtt.truss.statics import NodeStatics, weight_vector
 
 #: Tolerance of the controller's forward kinematics [m RMS]: the tooth count
@@ -107,7 +108,7 @@ class _Pose:
     @property
     def statics(self) -> NodeStatics:
         if self._statics is None:
-            self._statics = NodeStatics(self._truss, self._nodes, self.fk.positions)
+            self._statics = SmallNodeStatics(self._truss, self._nodes, self.fk.positions)
         return self._statics
 
 
@@ -253,7 +254,7 @@ class TrussController:
         pose = self._pose
         if pose is not None and lengths == pose.lengths:
             return pose
-        fk = forward_kinematics(
+        fk = small_forward_kinematics(
             self.truss,
             np.array(lengths),
             guess=None if pose is None else pose.fk.positions,  # the truss's own at the start

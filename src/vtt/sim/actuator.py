@@ -42,8 +42,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from vtt.compile import compiled
 from vtt.sim.checks import SimulationParameterError, fraction, positive
-from vtt.sim.compile import compiled
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ def member_extension_rate(
     """Extension rate of one member [m/s], positive extends (the module docstring's law).
 
     Scalar floats in and out: the digital twin's kernel compiles this (see
-    :mod:`vtt.sim.compile`); :func:`extension_rate` applies it to arrays.
+    :mod:`vtt.compile`); :func:`extension_rate` applies it to arrays.
 
     Args:
         pwm: Motor command in [-1, 1] (beyond is saturated: the H-bridge cannot exceed

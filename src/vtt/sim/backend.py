@@ -31,10 +31,10 @@ import numpy as np
 
 from vtt.backends.base import Backend
 from vtt.backends.runner import check_period
+from vtt.compile import FastCall, compiled
 from vtt.errors import BackendError, SimulationError
 from vtt.signals import MemberCommand, ModuleState, Observation
 from vtt.sim.actuator import SpiralZipperParams
-from vtt.sim.compile import FastCall, compiled
 from vtt.sim.kernel import (
     C_BREAKAWAY_PWM,
     C_CELL_NOISE_STD,

@@ -8,7 +8,7 @@ MuJoCo's ``mj_step`` and the sensors. :func:`plant_period` is the plant's part
 alone (for the emulator, which runs the real firmware between periods).
 
 Everything here is a plain function over arrays, compiled with numba by
-:func:`vtt.sim.compile.compiled`, and runnable interpreted
+:func:`vtt.compile.compiled`, and runnable interpreted
 (``NUMBA_DISABLE_JIT=1``), which is its readable reference. The random draws
 are made in Python, ahead, from the same generators in the same order as one
 draw per event would be (the sensors' noise, the radio's draws), so a run is

@@ -33,6 +33,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from vtt.compile import FastCall, compiled
 from vtt.errors import SimulationError
 from vtt.sim.checks import (
     SimulationParameterError,
@@ -41,7 +42,6 @@ from vtt.sim.checks import (
     non_negative,
     positive,
 )
-from vtt.sim.compile import FastCall, compiled
 
 
 @dataclass(frozen=True)

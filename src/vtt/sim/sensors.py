@@ -1,7 +1,7 @@
 """The member module's sensors: an HX711 load cell and a quadrature tooth counter.
 
 Each model is a plain function over the members' arrays (the digital twin's
-kernel compiles them, see :mod:`vtt.sim.compile`) and a class that owns the
+kernel compiles them, see :mod:`vtt.compile`) and a class that owns the
 arrays, seeded with a ``numpy.random.Generator``. They output what the hardware
 gives the module logic (raw ADC counts, a quadrature count), not physical units:
 converting to newtons and metres, and taring, is the module logic's job, as on
@@ -16,9 +16,9 @@ from typing import NamedTuple
 
 import numpy as np
 
+from vtt.compile import compiled
 from vtt.errors import SimulationError
 from vtt.sim.checks import SimulationParameterError, finite, non_negative, positive
-from vtt.sim.compile import compiled
 from vttmod.sensing import (
     COUNTS_PER_TOOTH,
     HX711_MAX,

@@ -16,8 +16,8 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
+from vtt.compile import FastCall
 from vtt.errors import DivergenceError, SimulationError, UnstableTimestepError
-from vtt.sim.compile import FastCall
 from vtt.sim.mjcf import SceneIndex
 from vtt.sim.scene import Scene
 

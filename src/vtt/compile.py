@@ -1,27 +1,28 @@
-"""One source, compiled on the host: numba over the twin's and the module logic's plain functions.
+"""One source, compiled on the host: numba over plain functions of the project.
 
 The module logic (:mod:`vttmod`) is written once, as plain functions over flat
 lists of floats, so that it runs under MicroPython on the ESP32. The digital twin
 runs the same source compiled: :func:`compiled` hands a plain function to numba
-after rebinding, in a copy of its globals, every plain function it calls from
-:data:`COMPILED_MODULES` to its compiled version (numba cannot call an
-undecorated function), and so on down the call graph. Nothing is edited or
-decorated at its source; the interpreted functions stay what they were.
+after rebinding, in a copy of its globals, every plain function of the project
+(``vtt``, ``vttmod``) it calls to that function's compiled version (numba cannot
+call an undecorated function), and so on down the call graph. Nothing is edited
+or decorated at its source; the interpreted functions stay what they were. The
+fast paths of the truss model (:mod:`vtt.truss.small`) are compiled the same way.
 
 The compiled code is cached on disk (numba's ``cache=True``, next to each source
 file). numba keys its cache on the function's own source file only; a change in a
 function it calls, in another file, would leave a stale entry. So the name each
-copy is cached under carries a hash of every file in :data:`COMPILED_MODULES`:
-any change there recompiles everything once (a few seconds).
+copy is cached under carries a hash of the source files of its whole call graph:
+a change there recompiles it once (seconds).
 
 ``NUMBA_DISABLE_JIT=1`` runs the same functions interpreted: the readable
-reference of the compiled twin, and how the tests check one against the other.
+reference of the compiled code, and how the tests check one against the other.
 """
 
 from __future__ import annotations
 
 import hashlib
-import importlib.util
+import sys
 import types
 from collections.abc import Callable
 from pathlib import Path
@@ -29,34 +30,16 @@ from typing import Any
 
 import numba
 
-#: Modules whose plain functions are compiled when a compiled function calls them.
-COMPILED_MODULES = (
-    "vttmod.modes",
-    "vttmod.sensing",
-    "vttmod.member_loop",
-    "vttmod.module",
-    "vtt.sim.actuator",
-    "vtt.sim.sensors",
-    "vtt.sim.link",
-    "vtt.sim.stability",
-    "vtt.sim.kernel",
-)
+#: Packages whose plain functions are compiled when a compiled function calls them.
+COMPILED_PACKAGES = ("vtt", "vttmod")
 
 _compiled: dict[Callable[..., Any], Any] = {}
-_stamp: list[str] = []
 
 
-def source_stamp() -> str:
-    """Short hash of the source of every module in :data:`COMPILED_MODULES`."""
-    if not _stamp:
-        digest = hashlib.sha1()
-        for name in COMPILED_MODULES:
-            spec = importlib.util.find_spec(name)
-            if spec is None or spec.origin is None:
-                raise ImportError(f"cannot find the source of {name} to compile it")
-            digest.update(Path(spec.origin).read_bytes())
-        _stamp.append(digest.hexdigest()[:10])
-    return _stamp[0]
+def _is_project_function(value: object) -> bool:
+    return isinstance(value, types.FunctionType) and (
+        value.__module__.split(".")[0] in COMPILED_PACKAGES
+    )
 
 
 def _called_names(code: types.CodeType) -> set[str]:
@@ -68,27 +51,52 @@ def _called_names(code: types.CodeType) -> set[str]:
     return names
 
 
+def _callees(function: types.FunctionType) -> dict[str, types.FunctionType]:
+    """The project's plain functions that ``function`` refers to, by global name."""
+    out = {}
+    for name in _called_names(function.__code__):  # attribute names too: a superset
+        value = function.__globals__.get(name)
+        if value is not function and _is_project_function(value):
+            assert isinstance(value, types.FunctionType)
+            out[name] = value
+    return out
+
+
+def source_stamp(function: types.FunctionType) -> str:
+    """Short hash of the source files of ``function``'s call graph in the project."""
+    seen: set[types.FunctionType] = set()
+    todo = [function]
+    while todo:
+        f = todo.pop()
+        if f not in seen:
+            seen.add(f)
+            todo.extend(_callees(f).values())
+    digest = hashlib.sha1()
+    for name in sorted({f.__module__ for f in seen}):
+        origin = getattr(sys.modules[name], "__file__", None)
+        if origin is None:
+            raise ImportError(f"cannot find the source of {name} to compile it")
+        digest.update(Path(origin).read_bytes())
+    return digest.hexdigest()[:10]
+
+
 def compiled(function: Callable[..., Any]) -> Any:
-    """The numba dispatcher of ``function`` (a plain function of a compiled module),
-    its callees bound to their compiled versions; one per function, cached on disk."""
+    """The numba dispatcher of ``function`` (a plain function of the project), its
+    callees bound to their compiled versions; one per function, cached on disk."""
     done = _compiled.get(function)
     if done is not None:
         return done
-    if function.__module__ not in COMPILED_MODULES:
-        raise ValueError(
-            f"{function.__module__}.{function.__qualname__} is not in a compiled module; "
-            f"compiled modules: {list(COMPILED_MODULES)}"
-        )
+    if not _is_project_function(function):
+        raise TypeError(f"{function!r} is not a plain function of {COMPILED_PACKAGES}")
+    assert isinstance(function, types.FunctionType)
     namespace = dict(function.__globals__)
-    for name in _called_names(function.__code__):
-        value = namespace.get(name)
-        if isinstance(value, types.FunctionType) and value.__module__ in COMPILED_MODULES:
-            namespace[name] = compiled(value)
+    for name, callee in _callees(function).items():
+        namespace[name] = compiled(callee)
     twin = types.FunctionType(
         function.__code__, namespace, function.__name__, function.__defaults__
     )
     twin.__module__ = function.__module__
-    twin.__qualname__ = f"{function.__qualname__}_{source_stamp()}"
+    twin.__qualname__ = f"{function.__qualname__}_{source_stamp(function)}"
     twin.__doc__ = function.__doc__
     dispatcher = numba.njit(cache=True)(twin)
     _compiled[function] = dispatcher
