@@ -2,7 +2,7 @@
 
 The simulator calls them for ~12 members at the 100 Hz module rate (sensors at
 the physics rate), so each call must cost microseconds. The table compares the
-vectorised actuator with the same model written as a per-member Python loop,
+compiled actuator law with the same model written as a per-member Python loop,
 measured side by side in one run.
 
     python benchmarks/bench_sim_parts.py [--members 12] [--json]
@@ -64,7 +64,7 @@ def main() -> None:
         links.deliver(now + 0.01)
 
     rows = {
-        "extension_rate (vectorised)": per_call(
+        "extension_rate (compiled)": per_call(
             lambda: extension_rate(params, pwm, force, length, (lo, hi))
         ),
         "extension_rate (Python loop)": per_call(
@@ -74,14 +74,14 @@ def main() -> None:
         "ToothCounter.count": per_call(lambda: counter.count(length)),
         f"RadioLinks send+deliver ({m} msgs)": per_call(link_messages),
     }
-    ratio = rows["extension_rate (Python loop)"] / rows["extension_rate (vectorised)"]
+    ratio = rows["extension_rate (Python loop)"] / rows["extension_rate (compiled)"]
     if args.json:
-        print(json.dumps({"members": m, "seconds_per_call": rows, "loop_over_vectorised": ratio}))
+        print(json.dumps({"members": m, "seconds_per_call": rows, "loop_over_compiled": ratio}))
         return
     print(f"{'call':34s} {'us/call':>9s}   ({m} members)")
     for name, seconds in rows.items():
         print(f"{name:34s} {seconds * 1e6:9.2f}")
-    print(f"loop / vectorised actuator: {ratio:.2f}x")
+    print(f"loop / compiled actuator: {ratio:.2f}x")
 
 
 if __name__ == "__main__":

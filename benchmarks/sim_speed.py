@@ -7,7 +7,10 @@ link; the same run with the controller's commands replayed (the twin alone); and
 table; `--json` prints `{SCENE: {"realtime_factor": x, "bare_physics_realtime_factor":
 y, "twin_realtime_factor": z, ...}}`.
 
-    python benchmarks/sim_speed.py [--json] [--seconds 10] [--repeat 3]
+    python benchmarks/sim_speed.py [--json] [--seconds 10] [--repeat 3] [--clock cpu]
+
+``--clock cpu`` times by the process's CPU time instead of the wall clock: on a machine
+shared with other work, the numbers then do not depend on what else runs.
 """
 
 from __future__ import annotations
@@ -82,27 +85,29 @@ class Replay:
         return next(self._commands)
 
 
-def measure(scene, nodes, reference, seconds: float, repeat: int) -> dict[str, float]:
+def measure(
+    scene, nodes, reference, seconds: float, repeat: int, clock=time.perf_counter
+) -> dict[str, float]:
     """Best of ``repeat`` runs of each: closed loop, twin alone, bare physics [s]."""
     loop = twin = bare = math.inf
     for _ in range(repeat):
         config = ControllerConfig(tuple(nodes))
         controller = Recorded(make_controller("paper", scene.truss, config))
-        start = time.perf_counter()
+        start = clock()
         run(controller, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
-        loop = min(loop, time.perf_counter() - start)
+        loop = min(loop, clock() - start)
         # The same run again (same seed, same commands) with the control law replaced by
         # its recorded output: what the twin itself costs.
         replay = Replay(controller.commands)
-        start = time.perf_counter()
+        start = clock()
         run(replay, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
-        twin = min(twin, time.perf_counter() - start)
+        twin = min(twin, clock() - start)
         model = build_model(scene)
         data = mujoco.MjData(model)
         reset(model, data, scene)
-        start = time.perf_counter()
+        start = clock()
         mujoco.mj_step(model, data, round(seconds / scene.timestep))
-        bare = min(bare, time.perf_counter() - start)
+        bare = min(bare, clock() - start)
     return {
         "realtime_factor": seconds / loop,
         "twin_realtime_factor": seconds / twin,
@@ -120,8 +125,14 @@ def main() -> None:
     parser.add_argument(
         "--repeat", type=int, default=3, help="runs of each measurement; the best is kept"
     )
+    parser.add_argument(
+        "--clock", choices=("wall", "cpu"), default="wall", help="what to time by (see above)"
+    )
     args = parser.parse_args()
-    results = {name: measure(s, n, r, args.seconds, args.repeat) for name, s, n, r in scenes()}
+    clock = time.process_time if args.clock == "cpu" else time.perf_counter
+    results = {
+        name: measure(s, n, r, args.seconds, args.repeat, clock) for name, s, n, r in scenes()
+    }
     if args.json:
         print(json.dumps(results, indent=2))
         return

@@ -37,7 +37,7 @@ from numba import types
 
 from vtt.errors import SimulationError
 from vtt.sim.actuator import member_extension_rate
-from vtt.sim.link import LinkDraws, LinkState, link_pop, links_send
+from vtt.sim.link import LinkDraws, LinkState, link_pop, links_due, links_send
 from vtt.sim.sensors import load_cells_update, tooth_counts
 from vtt.sim.stability import StateView, looks_healthy
 from vttmod.module import module_command, module_report, module_tick
@@ -254,7 +254,7 @@ def twin_advance(
     everyone = np.arange(m)
     for _ in range(periods):
         now = plant.clock[0]
-        if not radio.ideal:
+        if not radio.ideal and links_due(down, now):
             for i in range(m):
                 while link_pop(down, i, now, command):
                     module_command(
@@ -295,7 +295,7 @@ def twin_advance(
                     radio.duplicate_probability,
                     radio.preserve_order,
                 )
-        if not radio.ideal:
+        if not radio.ideal and links_due(up, now):
             for i in range(m):
                 while link_pop(up, i, now, received):
                     if received[5] >= twin.host[i, 5]:  # drop stale duplicates

@@ -337,6 +337,14 @@ def link_pop(state: LinkState, link: int, now: float, payload: np.ndarray) -> bo
     return True
 
 
+def links_due(state: LinkState, now: float) -> bool:
+    """True if any link of the bank has a copy arrived by ``now`` [s]."""
+    for link in range(state.length.shape[0]):
+        if state.length[link] > 0 and state.arrival[link, 0] <= now:
+            return True
+    return False
+
+
 def links_deliver(
     state: LinkState,
     now: float,
