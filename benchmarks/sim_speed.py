@@ -23,11 +23,11 @@ import time
 import mujoco
 import numpy as np
 
-from vtt.backends.runner import run
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.grasp import GraspReference
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
+from vtt.core.runner import run
 from vtt.sim.backend import SimBackend
 from vtt.sim.mjcf import build_model, reset
 from vtt.sim.scene import Scene, wooden_cube
@@ -74,15 +74,29 @@ class Recorded:
         self.commands.append(command)
         return command
 
+    def diagnostics_template(self):
+        return self.controller.diagnostics_template()
+
+    def module_settings(self):
+        return self.controller.module_settings()
+
 
 class Replay:
-    """Gives back recorded commands tick by tick: the twin's own cost, no control law."""
+    """Gives back the commands a :class:`Recorded` kept, tick by tick: the twin's own
+    cost, no control law."""
 
-    def __init__(self, commands: list) -> None:
-        self._commands = iter(commands)
+    def __init__(self, recorded: Recorded) -> None:
+        self._commands = iter(recorded.commands)
+        self._controller = recorded.controller
 
     def step(self, observation, reference, dt):
         return next(self._commands)
+
+    def diagnostics_template(self):
+        return self._controller.diagnostics_template()
+
+    def module_settings(self):
+        return self._controller.module_settings()
 
 
 def measure(
@@ -98,7 +112,7 @@ def measure(
         loop = min(loop, clock() - start)
         # The same run again (same seed, same commands) with the control law replaced by
         # its recorded output: what the twin itself costs.
-        replay = Replay(controller.commands)
+        replay = Replay(controller)
         start = clock()
         run(replay, SimBackend(scene, seed=0), reference, seconds, CONTROL_PERIOD)
         twin = min(twin, clock() - start)

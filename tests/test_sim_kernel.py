@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vtt.backends.runner import run
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
+from vtt.core.runner import run
+from vtt.core.signals import MemberCommand
 from vtt.errors import DivergenceError, SimulationError
-from vtt.signals import MemberCommand
 from vtt.sim.backend import PlantParams, SimBackend, SimParams, TrussPlant
 from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.scene import Scene, wooden_cube
@@ -72,8 +72,9 @@ def record(seconds: float = SECONDS) -> dict[str, np.ndarray]:
         rec = run(controller, backend, lambda t, hold=hold: Reference(hold), seconds, 0.02)
         for key, value in rec.signals.items():
             out[f"{case}/{key}"] = np.asarray(value)
-        for direction, stats in backend.link_statistics().items():
-            for i, s in enumerate(stats):
+        for direction, bank in (("down", backend._down), ("up", backend._up)):
+            for i in range(len(truss.member_names) if bank is not None else 0):
+                s = bank.statistics(i)  # every copy's latency, not only the summary
                 counts = [s.sent, s.delivered, s.lost, s.duplicated, s.in_flight]
                 out[f"{case}/{direction}{i}"] = np.concatenate([counts, s.latencies])
     return out

@@ -337,7 +337,7 @@ def module_status(state, loop):
     return status | (int(loop[L_STATUS]) & loop_bits)
 
 
-#: Fields of a module's report, in :func:`module_report`'s order (vtt.signals.ModuleState's).
+#: Fields of a module's report, in :func:`module_report`'s order (vtt.core.signals.ModuleState's).
 REPORT_FIELDS = ("length", "force", "pwm", "mode", "status", "time")
 
 
@@ -497,7 +497,7 @@ class MemberModule:
 
     def state(self):
         """What the module reports: a plain dict of length [m], counts, force [N], pwm,
-        mode, status and module time [s] (the fields of ``vtt.signals.ModuleState``)."""
+        mode, status and module time [s] (the fields of ``vtt.core.signals.ModuleState``)."""
         return {
             "length": self.length,
             "counts": self.counts,

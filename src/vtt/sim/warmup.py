@@ -16,10 +16,10 @@ import time
 
 import numpy as np
 
-from vtt.backends.runner import run
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
+from vtt.core.runner import run
 from vtt.sim.actuator import SpiralZipperParams, extension_rate
 from vtt.sim.backend import SimBackend, SimParams, TrussPlant
 from vtt.sim.link import LinkParams, RadioLinks
