@@ -3,6 +3,7 @@
 import numpy as np
 
 from vtt.sim.scene import NODE_RADIUS, ExternalLoadCell, Scene, wooden_cube
+from vtt.truss.library import GRASP_NODES, TARGET_NODES
 from vtt.truss.model import Member, Node, Truss
 
 NODE_MASS, MEMBER_MASS = 0.4, 1.5
@@ -89,3 +90,14 @@ def apex_unit_vectors(truss: Truss, node: str) -> tuple[list[int], np.ndarray]:
         u = truss.positions[k] - truss.positions[far]
         columns.append(u / np.linalg.norm(u))
     return ids, np.array(columns).T
+
+
+def controlled_nodes(name: str, truss: Truss) -> tuple[str, ...]:
+    """The nodes a library configuration's controller holds: its grasp or target nodes,
+    else its highest free node."""
+    if name in GRASP_NODES:
+        return GRASP_NODES[name]
+    if name in TARGET_NODES:
+        return (TARGET_NODES[name],)
+    free = [n.name for n in truss.nodes if not any(n.fixed)]
+    return (max(free, key=lambda n: truss.node(n).position[2]),)

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from sim_scenes import bench_scene, bench_truss
+from sim_scenes import bench_scene, bench_truss, controlled_nodes
 
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
@@ -20,19 +20,10 @@ from vtt.sim.backend import (
 )
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import Scene
-from vtt.truss.library import CONFIGURATIONS, GRASP_NODES, TARGET_NODES, configuration
+from vtt.truss.library import CONFIGURATIONS, TARGET_NODES, configuration
 from vtt.truss.model import Member, Node, Truss
 from vtt.truss.parameters import GRAVITY
 from vttmod.modes import MODE_HOLD, STATUS_FAULTS
-
-
-def controlled_nodes(name: str, truss: Truss) -> tuple[str, ...]:
-    if name in GRASP_NODES:
-        return GRASP_NODES[name]
-    if name in TARGET_NODES:
-        return (TARGET_NODES[name],)
-    free = [n.name for n in truss.nodes if not any(n.fixed)]
-    return (max(free, key=lambda n: truss.node(n).position[2]),)
 
 
 @pytest.mark.parametrize("name", sorted(CONFIGURATIONS))

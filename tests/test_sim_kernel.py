@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from sim_scenes import controlled_nodes
 
 from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
@@ -23,7 +24,7 @@ from vtt.errors import DivergenceError, SimulationError
 from vtt.sim.backend import PlantParams, SimBackend, SimParams, TrussPlant
 from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.scene import Scene, wooden_cube
-from vtt.truss.library import CONFIGURATIONS, GRASP_NODES, TARGET_NODES, configuration
+from vtt.truss.library import CONFIGURATIONS, GRASP_NODES, configuration
 
 SECONDS = 1.0
 
@@ -37,21 +38,12 @@ LINKS = {
 }  # fmt: skip
 
 
-def _nodes(name, truss):
-    if name in GRASP_NODES:
-        return GRASP_NODES[name]
-    if name in TARGET_NODES:
-        return (TARGET_NODES[name],)
-    free = [n.name for n in truss.nodes if not any(n.fixed)]
-    return (max(free, key=lambda n: truss.node(n).position[2]),)
-
-
 def cases():
     """(case name, scene, controlled nodes, sim params): every configuration, the grasp
     of the cube, and the grasp under each link variant."""
     for name in sorted(CONFIGURATIONS):
         truss = configuration(name)
-        yield name, Scene(truss), _nodes(name, truss), SimParams()
+        yield name, Scene(truss), controlled_nodes(name, truss), SimParams()
     truss = configuration("double_tetrahedron")
     g1, g2 = GRASP_NODES["double_tetrahedron"]
     centre = (truss.positions[truss.node_index(g1)] + truss.positions[truss.node_index(g2)]) / 2

@@ -416,7 +416,8 @@ def mode_number(mode):
 
 
 def _state_property(index, kind):
-    """An attribute stored in ``self.flat[index]``, read back as ``kind``."""
+    """An attribute stored in ``self.flat[index]``, read back as ``kind`` (for the wrappers
+    of flat state here and in vttmod.module)."""
 
     def get(self):
         return kind(self.flat[index])

@@ -42,6 +42,7 @@ from vttmod.member_loop import (
     LENGTH_PWM_MAX,
     LOOP_PERIOD_S,
     MemberLoop,
+    _state_property,
     as_float,
     is_finite_number,
     is_mode,
@@ -349,18 +350,6 @@ def module_report(state, loop, out):
     out[3] = loop[L_MODE]
     out[4] = float(module_status(state, loop))
     out[5] = state[M_TIME]
-
-
-def _state_property(index, kind):
-    """An attribute stored in ``self.flat[index]``, read back as ``kind``."""
-
-    def get(self):
-        return kind(self.flat[index])
-
-    def put(self, value):
-        self.flat[index] = float(value)
-
-    return property(get, put)
 
 
 class MemberModule:

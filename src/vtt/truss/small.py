@@ -39,6 +39,18 @@ FK_SOLVED = 0
 FK_REFERENCE = 1  # let the reference solve (singular or ill-conditioned Gram matrix)
 
 
+def gram(A: np.ndarray, G: np.ndarray) -> None:
+    """``G = A Aᵀ`` (symmetric, both triangles written)."""
+    rows, cols = A.shape
+    for p in range(rows):
+        for q in range(p + 1):
+            s = 0.0
+            for k in range(cols):
+                s += A[p, k] * A[q, k]
+            G[p, q] = s
+            G[q, p] = s
+
+
 def cholesky(G: np.ndarray, C: np.ndarray) -> bool:
     """Lower ``C`` with ``G = C Cᵀ`` (``G`` symmetric); False if ``G`` is not positive definite."""
     n = G.shape[0]
@@ -163,17 +175,12 @@ def fk_solve(
                 cb = coordinate[3 * b[i] + axis]
                 if cb >= 0:
                     JT[cb, i] = -u
+        gram(JT, G)
         for p in range(n):
             s = 0.0
             for i in range(m):
                 s += JT[p, i] * r[i]
             g[p] = s
-            for q in range(p + 1):
-                s = 0.0
-                for i in range(m):
-                    s += JT[p, i] * JT[q, i]
-                G[p, q] = s
-                G[q, p] = s
         if iterations == 0:
             # The reference proves here that the start is no mechanism; a matrix that
             # fails the bound goes back to it, which counts the mechanism modes.
@@ -277,13 +284,7 @@ def small_pseudo_inverse(B: np.ndarray, out: np.ndarray) -> bool:
     computes it for a well-conditioned ``B Bᵀ``; False (``out`` unspecified) otherwise."""
     rows, cols = B.shape
     G = np.empty((rows, rows))
-    for p in range(rows):
-        for q in range(p + 1):
-            s = 0.0
-            for k in range(cols):
-                s += B[p, k] * B[q, k]
-            G[p, q] = s
-            G[q, p] = s
+    gram(B, G)
     C = np.empty((rows, rows))
     C_inv = np.empty((rows, rows))
     if not cholesky(G, C):
