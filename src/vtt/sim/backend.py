@@ -416,10 +416,13 @@ class SimBackend(Backend):
 
     def read(self) -> Observation:
         changed = self._twin.host_changed
-        if changed.any():
-            host, states = self._twin.host, self._host_states
-            for i in np.flatnonzero(changed).tolist():
-                states[i] = _state_of(host[i])
+        flags = changed.tolist()
+        if any(flags):
+            rows, states = self._twin.host.tolist(), self._host_states
+            for i, flag in enumerate(flags):
+                if flag:
+                    length, force, pwm, mode, status, time = rows[i]
+                    states[i] = ModuleState(length, force, pwm, int(mode), int(status), time)
             changed[:] = 0
         return Observation(
             self.plant.time, dict(zip(self.plant.member_names, self._host_states, strict=True))

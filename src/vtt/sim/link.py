@@ -423,11 +423,13 @@ class RadioLinks:
         self.draws = np.zeros((0, 5, n))
         self.draw_cursor = np.zeros(1, dtype=np.int64)
         self._send = FastCall(links_send)
+        self._copies_bound = 0  # most copies any link can have had queued so far
 
     def reserve(self, sends: int) -> None:
         """Make room for ``sends`` more sends to every link (two copies each, at most)."""
         s = self.state
-        queued = int(s.length.max()) + 2 * sends
+        room = 2 * sends
+        queued = int(s.length.max()) + room
         if queued > s.arrival.shape[1]:
             size = max(queued, 2 * s.arrival.shape[1])
             self.state = s = s._replace(
@@ -436,9 +438,10 @@ class RadioLinks:
                 sent_at=_grown(s.sent_at, size),
                 payload=_grown(s.payload, size),
             )
-        delivered = int((s.delivered + s.length).max()) + 2 * sends
-        if delivered > s.latencies.shape[1]:
-            size = max(delivered, 2 * s.latencies.shape[1])
+        # Every copy sent so far may be delivered: 2 per send, counted without a reduction.
+        self._copies_bound += room
+        if self._copies_bound > s.latencies.shape[1]:
+            size = max(self._copies_bound, 2 * s.latencies.shape[1])
             self.state = s._replace(latencies=_grown(s.latencies, size))
 
     def draws_for(self, sends: int) -> np.ndarray:
