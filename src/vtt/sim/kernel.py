@@ -37,7 +37,7 @@ from numba import types
 
 from vtt.errors import SimulationError
 from vtt.sim.actuator import member_extension_rate
-from vtt.sim.link import LinkDraws, LinkState, link_pop, links_due, links_send
+from vtt.sim.link import LinkDraws, LinkState, links_deliver, links_due, links_send
 from vtt.sim.sensors import load_cells_update, tooth_counts
 from vtt.sim.stability import StateView, looks_healthy
 from vttmod.module import module_command, module_report, module_tick
@@ -248,18 +248,25 @@ def twin_advance(
     host's view (a stale duplicate is dropped); then :func:`plant_period`.
     """
     m = plant.pwm.shape[0]
-    command = np.zeros(down.payload.shape[2])
     report = np.zeros((m, twin.host.shape[1]))
-    received = np.zeros(twin.host.shape[1])
     everyone = np.arange(m)
+    # Where the arrived copies go: room for every copy a bank can hold.
+    down_size = down.arrival.shape[0] * down.arrival.shape[1]
+    up_size = up.arrival.shape[0] * up.arrival.shape[1]
+    got_links = np.empty(max(down_size, up_size), dtype=np.int64)
+    got_arrivals = np.empty(got_links.shape[0])
+    got_seqs = np.empty(got_links.shape[0], dtype=np.int64)
+    commands = np.empty((down_size, down.payload.shape[2]))
+    reports = np.empty((up_size, up.payload.shape[2]))
     for _ in range(periods):
         now = plant.clock[0]
         if not radio.ideal and links_due(down, now):
-            for i in range(m):
-                while link_pop(down, i, now, command):
-                    module_command(
-                        twin.modules[i], twin.loops[i], command[0], command[1], command[2]
-                    )
+            got = links_deliver(down, now, got_links, got_arrivals, got_seqs, commands)
+            for j in range(got):
+                i = got_links[j]
+                module_command(
+                    twin.modules[i], twin.loops[i], commands[j, 0], commands[j, 1], commands[j, 2]
+                )
         for i in range(m):
             plant.pwm[i] = module_tick(
                 twin.modules[i],
@@ -296,11 +303,13 @@ def twin_advance(
                     radio.preserve_order,
                 )
         if not radio.ideal and links_due(up, now):
-            for i in range(m):
-                while link_pop(up, i, now, received):
-                    if received[5] >= twin.host[i, 5]:  # drop stale duplicates
-                        twin.host[i, :] = received
-                        twin.host_changed[i] = 1
+            got = links_deliver(up, now, got_links, got_arrivals, got_seqs, reports)
+            for j in range(got):
+                i = got_links[j]
+                if reports[j, 5] >= twin.host[i, 5]:  # drop stale duplicates
+                    for w in range(reports.shape[1]):
+                        twin.host[i, w] = reports[j, w]
+                    twin.host_changed[i] = 1
         plant_period(model, data, plant)
     return looks_healthy(watch, max_speed)
 

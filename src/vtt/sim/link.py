@@ -234,37 +234,6 @@ def draw_send(params: LinkParams, rng: np.random.Generator, k: int) -> LinkDraws
     return LinkDraws(loss, burst, jitter, duplicate, duplicate_jitter)
 
 
-def link_enqueue(
-    state: LinkState,
-    link: int,
-    arrival: float,
-    sent: float,
-    payload: np.ndarray,
-    preserve_order: bool,
-) -> None:
-    """Queue one copy of ``payload`` on ``link``, arriving at ``arrival`` [s]."""
-    if preserve_order:  # never before the link's previous arrival
-        if arrival < state.last_arrival[link]:
-            arrival = state.last_arrival[link]
-        state.last_arrival[link] = arrival
-    slot = state.length[link]
-    if slot >= state.arrival.shape[1]:
-        raise SimulationError("link queue full: reserve room before sending")
-    seq = state.counter[0]
-    state.counter[0] = seq + 1
-    while slot > 0 and state.arrival[link, slot - 1] > arrival:  # behind any earlier tie
-        state.arrival[link, slot] = state.arrival[link, slot - 1]
-        state.seq[link, slot] = state.seq[link, slot - 1]
-        state.sent_at[link, slot] = state.sent_at[link, slot - 1]
-        state.payload[link, slot, :] = state.payload[link, slot - 1, :]
-        slot -= 1
-    state.arrival[link, slot] = arrival
-    state.seq[link, slot] = seq
-    state.sent_at[link, slot] = sent
-    state.payload[link, slot, :] = payload
-    state.length[link] += 1
-
-
 def links_send(
     state: LinkState,
     now: float,
@@ -282,59 +251,76 @@ def links_send(
     """Hand ``payloads[j]`` to link ``links[j]`` at ``now`` [s]: loss, bursts, latency,
     duplicates and order as in the module docstring, with the random ``draws``.
 
-    The queues must have room for two more copies per link (:meth:`RadioLinks.reserve`).
+    The copies are queued in this order: the messages that got through, then their
+    duplicates. The queues must have room for two more copies per link
+    (:meth:`RadioLinks.reserve`).
     """
     k = links.shape[0]
-    bursts = burst_start_probability > 0.0
-    duplicates = duplicate_probability > 0.0
     start = now + fixed_latency
-    lost = np.zeros(k, dtype=np.bool_)
+    copy_link = np.empty(2 * k, dtype=np.int64)
+    copy_arrival = np.empty(2 * k)
+    copy_message = np.empty(2 * k, dtype=np.int64)
+    copies = 0
+    delivered = np.zeros(k, dtype=np.bool_)
     for j in range(k):
         i = links[j]
         state.last_send[i] = now
         state.sent[i] += 1
-        lost[j] = draws.loss[j] < loss_probability
-        if bursts:
+        lost = draws.loss[j] < loss_probability
+        if burst_start_probability > 0.0:
             # Gilbert-Elliott: each link's burst state changes once per message.
             if state.in_burst[i] != 0.0:
                 burst = draws.burst[j] >= 1.0 / burst_mean_length
             else:
                 burst = draws.burst[j] < burst_start_probability
             state.in_burst[i] = 1.0 if burst else 0.0
-            lost[j] = lost[j] or burst
-        if lost[j]:
+            lost = lost or burst
+        if lost:
             state.lost[i] += 1
         else:
-            link_enqueue(state, i, start + draws.jitter[j], now, payloads[j], preserve_order)
-    if duplicates:
+            delivered[j] = True
+            copy_link[copies] = i
+            copy_arrival[copies] = start + draws.jitter[j]
+            copy_message[copies] = j
+            copies += 1
+    if duplicate_probability > 0.0:
         for j in range(k):
-            if not lost[j] and draws.duplicate[j] < duplicate_probability:
+            if delivered[j] and draws.duplicate[j] < duplicate_probability:
                 # The retransmission follows the first copy by one more frame and wait.
                 i = links[j]
                 again = start + draws.jitter[j] + airtime
                 again += draws.duplicate_jitter[j]
                 state.duplicated[i] += 1
-                link_enqueue(state, i, again, now, payloads[j], preserve_order)
-
-
-def link_pop(state: LinkState, link: int, now: float, payload: np.ndarray) -> bool:
-    """Take ``link``'s next copy if it has arrived by ``now`` [s]: its payload into
-    ``payload``, its latency recorded. False if none has arrived."""
-    if state.length[link] == 0 or state.arrival[link, 0] > now:
-        return False
-    if state.delivered[link] >= state.latencies.shape[1]:
-        raise SimulationError("link latency record full: reserve room before delivering")
-    payload[:] = state.payload[link, 0, :]
-    state.latencies[link, state.delivered[link]] = state.arrival[link, 0] - state.sent_at[link, 0]
-    state.delivered[link] += 1
-    n = state.length[link] - 1
-    for slot in range(n):
-        state.arrival[link, slot] = state.arrival[link, slot + 1]
-        state.seq[link, slot] = state.seq[link, slot + 1]
-        state.sent_at[link, slot] = state.sent_at[link, slot + 1]
-        state.payload[link, slot, :] = state.payload[link, slot + 1, :]
-    state.length[link] = n
-    return True
+                copy_link[copies] = i
+                copy_arrival[copies] = again
+                copy_message[copies] = j
+                copies += 1
+    width = payloads.shape[1]
+    for c in range(copies):  # queue each copy behind the link's copies that arrive no later
+        link = copy_link[c]
+        arrival = copy_arrival[c]
+        if preserve_order:  # never before the link's previous arrival
+            if arrival < state.last_arrival[link]:
+                arrival = state.last_arrival[link]
+            state.last_arrival[link] = arrival
+        slot = state.length[link]
+        if slot >= state.arrival.shape[1]:
+            raise SimulationError("link queue full: reserve room before sending")
+        seq = state.counter[0]
+        state.counter[0] = seq + 1
+        while slot > 0 and state.arrival[link, slot - 1] > arrival:
+            state.arrival[link, slot] = state.arrival[link, slot - 1]
+            state.seq[link, slot] = state.seq[link, slot - 1]
+            state.sent_at[link, slot] = state.sent_at[link, slot - 1]
+            for w in range(width):
+                state.payload[link, slot, w] = state.payload[link, slot - 1, w]
+            slot -= 1
+        state.arrival[link, slot] = arrival
+        state.seq[link, slot] = seq
+        state.sent_at[link, slot] = now
+        for w in range(width):
+            state.payload[link, slot, w] = payloads[copy_message[c], w]
+        state.length[link] += 1
 
 
 def links_due(state: LinkState, now: float) -> bool:
@@ -353,16 +339,37 @@ def links_deliver(
     seqs: np.ndarray,
     payloads: np.ndarray,
 ) -> int:
-    """Take every copy arrived by ``now`` [s], link by link, into the output arrays
-    (link, arrival [s], send order, payload); returns how many."""
+    """Take every copy arrived by ``now`` [s], link by link and in each link's order, into
+    the output arrays (link, arrival [s], send order, payload) and record their latencies;
+    returns how many."""
     count = 0
+    width = payloads.shape[1]
     for link in range(state.length.shape[0]):
-        while state.length[link] > 0 and state.arrival[link, 0] <= now:
+        queued = state.length[link]
+        arrived = 0
+        while arrived < queued and state.arrival[link, arrived] <= now:
+            arrived += 1
+        if arrived == 0:
+            continue
+        if state.delivered[link] + arrived > state.latencies.shape[1]:
+            raise SimulationError("link latency record full: reserve room before delivering")
+        for slot in range(arrived):
             links[count] = link
-            arrivals[count] = state.arrival[link, 0]
-            seqs[count] = state.seq[link, 0]
-            link_pop(state, link, now, payloads[count])
+            arrivals[count] = state.arrival[link, slot]
+            seqs[count] = state.seq[link, slot]
+            for w in range(width):
+                payloads[count, w] = state.payload[link, slot, w]
+            latency = state.arrival[link, slot] - state.sent_at[link, slot]
+            state.latencies[link, state.delivered[link]] = latency
+            state.delivered[link] += 1
             count += 1
+        for slot in range(queued - arrived):  # the rest moves to the front
+            state.arrival[link, slot] = state.arrival[link, slot + arrived]
+            state.seq[link, slot] = state.seq[link, slot + arrived]
+            state.sent_at[link, slot] = state.sent_at[link, slot + arrived]
+            for w in range(width):
+                state.payload[link, slot, w] = state.payload[link, slot + arrived, w]
+        state.length[link] = queued - arrived
     return count
 
 
