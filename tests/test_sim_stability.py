@@ -119,3 +119,9 @@ def test_monitor_refuses_a_non_positive_speed_limit():
 def test_guard_refuses_a_safety_outside_zero_one():
     with pytest.raises(SimulationError, match="safety must be in"):
         check_timestep(Scene(S.tetrahedron()), safety=1.5)
+
+
+def test_monitor_watches_only_the_data_it_was_made_with():
+    model, data, _, monitor = started(Scene(S.pyramid()))
+    with pytest.raises(SimulationError, match="the MjData it was made with"):
+        monitor.check(mujoco.MjData(model))

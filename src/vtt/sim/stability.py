@@ -168,6 +168,7 @@ class DivergenceMonitor:
         self._actuators = index.member_actuators
         self._warnings = data.warning.number.copy()
         self.view = StateView(data.qpos, data.qvel, data.act, data.warning.number, self._warnings)
+        self._address = data._address
         self._look = FastCall(looks_healthy)
         self._last_good_time = float(data.time)
 
@@ -183,6 +184,8 @@ class DivergenceMonitor:
 
     def check(self, data: mujoco.MjData) -> None:
         """Raise if the run has diverged or MuJoCo has warned since the last check."""
+        if data._address != self._address:
+            raise SimulationError("a DivergenceMonitor watches the MjData it was made with")
         # The quick look first; the detailed one runs only when it fails.
         if self._look(self.view, self._max_speed):
             self._last_good_time = float(data.time)
