@@ -278,7 +278,9 @@ def test_statics_of_a_loaded_mechanism_raises_with_the_unbalanced_force():
         Node("n2", (0.5, 0.3, 0.8), 0.4),
     ]
     truss = Truss(nodes, [Member("a", ("n0", "n2")), Member("b", ("n1", "n2"))], name="hinge")
-    with pytest.raises(MechanismError, match="cannot be balanced.*node 'n2'.*1 mechanism"):
+    with pytest.raises(
+        MechanismError, match="is a mechanism under its load.*node 'n2'.*1 mechanism"
+    ):
         solve_statics(truss)
 
 
