@@ -65,7 +65,7 @@ from vtt.sim.scene_control import TwinSceneControl
 from vtt.sim.sensors import LoadCell, LoadCellParams, ToothCounter, ToothCounterParams
 from vtt.sim.stability import DivergenceMonitor, check_timestep
 from vttmod.hardware import LOOP_PERIOD_S, REPORT_PERIOD_MS
-from vttmod.member_loop import DEAD_ZONE_PWM, LOOP_SIZE
+from vttmod.member_loop import DEAD_ZONE_PWM, LOOP_SIZE, mode_number, number
 from vttmod.modes import MODE_HOLD, STATUS_FAULTS
 from vttmod.module import MODULE_SIZE, REPORT_FIELDS, MemberModule, ModuleConfig, module_report
 from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state
@@ -440,7 +440,9 @@ class SimBackend(Backend):
         members = None if len(commands) == len(index) else sorted(index[n] for n in commands)
         targets = range(len(index)) if members is None else members
         names = self.plant.member_names
-        messages = np.array([commands[names[i]].wire() for i in targets], dtype=float)
+        # As the module logic reads a frame: a set point that is no number arrives as NaN.
+        wire = [commands[names[i]].wire() for i in targets]
+        messages = np.array([(mode_number(m), number(v), number(r)) for m, v, r in wire])
         if self._down is None:
             chosen = np.array(targets, dtype=np.int64)
             self._command_modules(self._twin, chosen, messages.reshape(-1, 3))
