@@ -40,6 +40,9 @@ class MemberLink:
             before any.
         round_trip_p95: 95th percentile of the same [s]; NaN before any.
         welcomes: Sessions the host opened with the module (its boots it has seen).
+        firmware: Firmware version word of the module's latest hello (``0x0100`` is 1.0);
+            None where no firmware runs (the simulator) or before any hello.
+        boot_count: The module's boots so far, from the same hello; None likewise.
     """
 
     states_received: int
@@ -48,6 +51,8 @@ class MemberLink:
     round_trip_median: float = math.nan
     round_trip_p95: float = math.nan
     welcomes: int = 0
+    firmware: int | None = None
+    boot_count: int | None = None
 
     @property
     def state_loss(self) -> float:
