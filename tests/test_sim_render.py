@@ -37,16 +37,6 @@ def blue_pixels(image):
     return int(np.sum((b > 150) & (r < 60) & (g < 90)))
 
 
-def test_force_colors_are_grey_at_zero_red_in_compression_blue_in_tension():
-    colors = render.force_colors(np.array([0.0, 25.0, -25.0, 1000.0]), force_scale=25.0)
-    np.testing.assert_allclose(colors[0, :3], [0.6, 0.6, 0.6])
-    assert colors[1, 0] > 0.8 and colors[1, 2] < 0.1
-    assert colors[2, 2] > 0.8 and colors[2, 0] < 0.1
-    np.testing.assert_allclose(colors[3], colors[1])  # saturates at the scale
-    with pytest.raises(SimulationError, match="force_scale must be > 0"):
-        render.force_colors(np.zeros(2), force_scale=0.0)
-
-
 def test_snapshot_shows_a_compressed_member_in_red_and_a_stretched_one_in_blue(tetra):
     model, data, index, renderer = tetra
     unstressed = renderer.snapshot(data)

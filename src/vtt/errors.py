@@ -77,6 +77,10 @@ class ModuleTimeout(BackendError, TimeoutError):
     """A member module did not answer in time."""
 
 
+class DisplayError(VttError, ValueError):
+    """A picture or view was asked for with invalid settings (colour scale, port, frames)."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 

@@ -1,9 +1,10 @@
 """Pictures of the digital twin: PNG snapshots and GIF/MP4 videos from MuJoCo's offscreen renderer.
 
-Members are drawn coloured by their force: grey at zero, turning red in compression
-(lambda > 0) and blue in tension, saturated at ``force_scale`` newtons. On a Linux
-machine without a display, ``vtt.sim`` selects OSMesa (``MUJOCO_GL=osmesa``) before
-MuJoCo is first imported; an explicit ``MUJOCO_GL`` is respected.
+Members are drawn coloured by their force (:func:`vtt.colors.force_colors`): grey at
+zero, turning red in compression (lambda > 0) and blue in tension, saturated at
+``force_scale`` newtons. On a Linux machine without a display, ``vtt.sim`` selects
+OSMesa (``MUJOCO_GL=osmesa``) before MuJoCo is first imported; an explicit
+``MUJOCO_GL`` is respected.
 
 Record a run with :func:`physics_state` after each control tick, then hand the list
 to :meth:`TrussRenderer.write_video`.
@@ -18,27 +19,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from vtt.colors import FORCE_SCALE, check_force_scale, force_colors
 from vtt.errors import SimulationError, require
 from vtt.sim.mjcf import SceneIndex
 
-#: Member force drawn fully red (compression) or blue (tension) [N]. A tenth of the
-#: 250 N compression limit, about the paper's grasp and node-force set points.
-FORCE_SCALE = 25.0
-
-_ZERO_RGB = np.array([0.6, 0.6, 0.6])
-_COMPRESSION_RGB = np.array([0.9, 0.05, 0.05])
-_TENSION_RGB = np.array([0.05, 0.2, 0.95])
 _STATE = mujoco.mjtState.mjSTATE_PHYSICS
-
-
-def force_colors(forces: np.ndarray, force_scale: float = FORCE_SCALE) -> np.ndarray:
-    """RGBA per member, shape (M, 4): grey at 0, red at +scale (compression), blue at -scale."""
-    if not force_scale > 0:
-        raise SimulationError(f"force_scale must be > 0 N, got {force_scale!r}")
-    level = np.clip(np.asarray(forces, dtype=float) / force_scale, -1.0, 1.0)[:, None]
-    target = np.where(level > 0, _COMPRESSION_RGB, _TENSION_RGB)
-    rgb = _ZERO_RGB + np.abs(level) * (target - _ZERO_RGB)
-    return np.hstack([rgb, np.ones((len(rgb), 1))])
 
 
 def physics_state(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
@@ -98,7 +83,6 @@ class TrussRenderer:
         height: int = 480,
         force_scale: float = FORCE_SCALE,
     ) -> None:
-        force_colors(np.zeros(1), force_scale)  # validates the scale
         limit = (model.vis.global_.offwidth, model.vis.global_.offheight)
         if not (0 < width <= limit[0] and 0 < height <= limit[1]):
             raise SimulationError(
@@ -107,7 +91,7 @@ class TrussRenderer:
             )
         self._model = model
         self._index = index
-        self._force_scale = float(force_scale)
+        self._force_scale = check_force_scale(force_scale)
         self._data = mujoco.MjData(model)
         _use_chosen_gl_backend()
         try:
