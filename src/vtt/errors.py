@@ -81,6 +81,14 @@ class DisplayError(VttError, ValueError):
     """A picture or view was asked for with invalid settings (colour scale, port, frames)."""
 
 
+class MessageError(VttError, ValueError):
+    """A ROS 2 message definition, value or CDR buffer is invalid (the message names the field)."""
+
+
+class LogFileError(VttError, ValueError):
+    """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 
