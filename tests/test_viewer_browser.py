@@ -107,7 +107,7 @@ def test_members_appear_in_their_force_colour_where_the_camera_projects_them():
     P = truss.positions
     forces = np.array([30.0, -30.0, 12.0, -12.0, 0.0, 25.0])[: truss.num_members]
     assert len(forces) == truss.num_members
-    layout = Layout(truss)
+    layout = Layout.of_truss(truss)
     look_at = 0.5 * (P.min(axis=0) + P.max(axis=0))
     empty = np.zeros((0, 3))
     with TrussViewer(layout, live=True) as viewer:

@@ -25,12 +25,13 @@ from vtt.cli import (
     reproduce,
     sim,
     statics,
+    view,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
-COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export)
+COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, view)
 
 
 def build_parser() -> argparse.ArgumentParser:

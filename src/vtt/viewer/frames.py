@@ -12,7 +12,7 @@ go through the same code.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -47,32 +47,71 @@ class BoxShape(NamedTuple):
 
 @dataclass(frozen=True)
 class Layout:
-    """What stays fixed during a run.
+    """What stays fixed during a run (arrays read-only).
 
     Attributes:
-        truss: The truss (node and member names, which nodes each member joins).
+        name: The truss's name.
+        node_names: Node names, in the order of the node positions.
+        member_names: Member names, in the order of the per-member signals.
+        member_nodes: Indices into ``node_names`` of each member's ends, shape (M, 2).
+        positions: Where the nodes start, shape (N, 3) [m] (frames the first view).
         target_nodes: Nodes that follow a position target (the controlled nodes),
             in the order of the controller's ``P_des`` rows.
         boxes: The scene's objects.
+        truss: The truss, when known: it places the nodes from measured lengths
+            for a source that gives no node positions.
     """
 
-    truss: Truss
+    name: str
+    node_names: tuple[str, ...]
+    member_names: tuple[str, ...]
+    member_nodes: np.ndarray
+    positions: np.ndarray
     target_nodes: tuple[str, ...] = ()
     boxes: tuple[BoxShape, ...] = ()
+    truss: Truss | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "target_nodes", tuple(self.target_nodes))
-        object.__setattr__(self, "boxes", tuple(self.boxes))
-        for name in self.target_nodes:
-            self.truss.node_index(name)  # names the available nodes when unknown
+        set_ = object.__setattr__
+        for name in ("node_names", "member_names", "target_nodes", "boxes"):
+            set_(self, name, tuple(getattr(self, name)))
+        n, m = len(self.node_names), len(self.member_names)
+        ends = np.array(self.member_nodes, dtype=int).reshape(-1, 2)
+        if len(ends) != m or (m and not (0 <= ends.min() and ends.max() < n)):
+            raise DisplayError(
+                f"member_nodes must give two node indices in 0..{n - 1} for each of {m} members"
+            )
+        set_(self, "member_nodes", _readonly(ends))
+        set_(self, "positions", _readonly(_positions(self.positions, (n, 3), "start positions")))
+        unknown = [name for name in self.target_nodes if name not in self.node_names]
+        if unknown:
+            raise DisplayError(
+                f"target nodes {unknown} do not exist; available nodes: {list(self.node_names)}"
+            )
         names = [box.name for box in self.boxes]
         if len(set(names)) != len(names):
             raise DisplayError(f"box names must be unique, got {names}")
 
+    @classmethod
+    def of_truss(
+        cls, truss: Truss, target_nodes: Iterable[str] = (), boxes: Iterable[BoxShape] = ()
+    ) -> Layout:
+        """The layout of ``truss``, starting at its own node positions."""
+        return cls(
+            truss.name,
+            truss.node_names,
+            truss.member_names,
+            truss.member_nodes,
+            truss.positions,
+            tuple(target_nodes),
+            tuple(boxes),
+            truss,
+        )
+
     @property
     def target_indices(self) -> np.ndarray:
         """Node index of each target node, shape (K,)."""
-        return np.array([self.truss.node_index(n) for n in self.target_nodes], dtype=int)
+        return np.array([self.node_names.index(n) for n in self.target_nodes], dtype=int)
 
 
 @dataclass(frozen=True)
@@ -137,12 +176,11 @@ def frame_from_signals(
     (3,) [m] and ``box_<name>_quat`` (4,) for the objects (an object without a
     pose in this tick keeps ``previous``'s, or its layout's).
     """
-    truss = layout.truss
-    n, m, k = truss.num_nodes, truss.num_members, len(layout.target_nodes)
+    n, m, k = len(layout.node_names), len(layout.member_names), len(layout.target_nodes)
     if "force" not in signals:
         raise DisplayError("no member forces ('force') in the signals")
     forces = _positions(signals["force"], (m,), "member forces 'force'")
-    measured = _measured_pose(truss, signals, previous)
+    measured = _measured_pose(layout, signals, previous)
     pose = signals.get("true_node_positions")
     nodes = measured if pose is None else _positions(pose, (n, 3), "'true_node_positions'")
     if k and "P_des" in signals:
@@ -171,15 +209,18 @@ def frame_from_signals(
     )
 
 
-def _measured_pose(truss: Truss, signals: Mapping[str, Any], previous: Frame | None) -> np.ndarray:
+def _measured_pose(
+    layout: Layout, signals: Mapping[str, Any], previous: Frame | None
+) -> np.ndarray:
     """The measured node positions (N, 3) [m]: the controller's, or the FK of the lengths."""
-    shape = (truss.num_nodes, 3)
+    shape = (len(layout.node_names), 3)
     if "node_positions" in signals:
         return _positions(signals["node_positions"], shape, "'node_positions'")
-    if "length" not in signals:
+    truss = layout.truss
+    if "length" not in signals or truss is None:
         raise DisplayError(
             "no node positions in the signals: neither 'node_positions' nor member lengths "
-            "('length') to compute them from"
+            "('length') and the truss to compute them from"
         )
     lengths = _positions(signals["length"], (truss.num_members,), "member lengths 'length'")
     guess = None if previous is None else np.asarray(previous.node_positions)

@@ -37,7 +37,7 @@ class LiveSink:
         self.viewer = viewer
         self._record = record
         self._then = then
-        self._members = viewer.layout.truss.member_names
+        self._members = viewer.layout.member_names
         self._last: Frame | None = None
 
     def __call__(self, t: float, obs: Observation, cmd: Command) -> bool | None:

@@ -144,6 +144,17 @@ class TrussViewer:
         with self._lock:
             return len(self._frames)
 
+    def frame(self, index: int) -> Frame:
+        """Frame ``index`` of those given (negative counts from the end)."""
+        with self._lock:
+            return self._frames[index]
+
+    @property
+    def shown(self) -> int:
+        """Index of the frame on the screen (-1 before the first is drawn)."""
+        with self._lock:
+            return self._drawn
+
     def append(self, frame: Frame) -> None:
         """Add the next frame of a run (times must not decrease); shown when following live."""
         self._check(frame)
@@ -210,10 +221,10 @@ class TrussViewer:
 
     # --- drawing -----------------------------------------------------------------------
     def _check(self, frame: Frame) -> None:
-        truss = self.layout.truss
+        layout = self.layout
         expected = {
-            "node_positions": (truss.num_nodes, 3),
-            "member_forces": (truss.num_members,),
+            "node_positions": (len(layout.node_names), 3),
+            "member_forces": (len(layout.member_names),),
             "targets": (len(self.layout.target_nodes), 3),
             "box_positions": (len(self.layout.boxes), 3),
         }
@@ -221,13 +232,13 @@ class TrussViewer:
             if getattr(frame, name).shape != shape:
                 raise DisplayError(
                     f"frame {name} has shape {getattr(frame, name).shape}, expected {shape} "
-                    f"for the layout of '{truss.name}'"
+                    f"for the layout of '{layout.name}'"
                 )
 
     def _build_scene(self) -> None:
         scene = self._server.scene
-        truss = self.layout.truss
-        P = truss.positions
+        layout = self.layout
+        P = layout.positions
         scene.set_up_direction("+z")
         low = P.min(axis=0)
         span = float(np.ptp(P, axis=0).max()) or 1.0
@@ -239,11 +250,10 @@ class TrussViewer:
             section_size=0.5,
             position=(float(P[:, 0].mean()), float(P[:, 1].mean()), low[2] - NODE_SPHERE_RADIUS),
         )
-        segments = P[truss.member_nodes]
         self._members = scene.add_line_segments(
             "/truss/members",
-            segments,
-            self._member_colours(np.zeros(truss.num_members)),
+            P[layout.member_nodes],
+            self._member_colours(np.zeros(len(layout.member_names))),
             thickness=MEMBER_WIDTH,
             thickness_units="screen",
         )
@@ -257,7 +267,7 @@ class TrussViewer:
         )
         self._labels = [
             scene.add_label(f"/truss/labels/{name}", name, position=P[i], anchor="bottom-left")
-            for i, name in enumerate(truss.node_names)
+            for i, name in enumerate(layout.node_names)
         ]
         k = len(self.layout.target_nodes)
         self._targets, self._grasp = (
@@ -303,9 +313,8 @@ class TrussViewer:
 
     def _draw(self, frame: Frame, index: int, count: int) -> None:
         P = frame.node_positions
-        truss = self.layout.truss
         with self._server.atomic():
-            self._members.points = P[truss.member_nodes].astype(np.float32)
+            self._members.points = P[self.layout.member_nodes].astype(np.float32)
             self._members.colors = self._member_colours(frame.member_forces)
             self._nodes.points = P.astype(np.float32)
             for label, position in zip(self._labels, P, strict=True):
@@ -332,7 +341,7 @@ class TrussViewer:
     def _time_line(self, frame: Frame, index: int, count: int) -> str:
         forces = frame.member_forces
         worst = int(np.argmax(np.abs(forces))) if len(forces) else 0
-        name = self.layout.truss.member_names[worst]
+        name = self.layout.member_names[worst]
         return (
             f"**t = {frame.time:.2f} s** · frame {index + 1} of {count}  \n"
             f"largest member force: {name} {forces[worst]:+.1f} N"
@@ -341,9 +350,11 @@ class TrussViewer:
     # --- controls ----------------------------------------------------------------------
     def _build_gui(self, live: bool) -> None:
         gui = self._server.gui
-        truss = self.layout.truss
+        layout = self.layout
         gui.configure_theme(show_share_button=False, control_width="medium")
-        gui.add_markdown(f"**{truss.name}**: {truss.num_nodes} nodes, {truss.num_members} members")
+        gui.add_markdown(
+            f"**{layout.name}**: {len(layout.node_names)} nodes, {len(layout.member_names)} members"
+        )
         self._time_text = gui.add_markdown("no frame yet")
         self._play_button = gui.add_button("Play")
         self._play_button.on_click(lambda _: self.play(not self._playing))

@@ -1,0 +1,218 @@
+"""The viewer's frames, its live sink, logs and recordings, playback and the `vtt view` command.
+
+A short run of the paper's controller on the twin is watched live; the frames the
+viewer got are compared with the run's recording (the twin's true pose, the
+controller's targets, the forward kinematics of the measured lengths, the box),
+with the frames read back from its MCAP log and from its .npz, and the command
+serves a log over HTTP on 127.0.0.1 until interrupted.
+"""
+
+from __future__ import annotations
+
+import signal
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+from browser import free_port
+
+from vtt.backends.runner import run
+from vtt.cli import main
+from vtt.control.config import CONTROL_PERIOD, ControllerConfig
+from vtt.control.reference import Reference
+from vtt.control.registry import make_controller
+from vtt.core.runlog import LogLayout, write_columns
+from vtt.errors import DisplayError
+from vtt.sim.backend import SimBackend
+from vtt.sim.scene import Box, Scene
+from vtt.truss.kinematics import forward_kinematics
+from vtt.truss.library import configuration
+from vtt.viewer.frames import BoxShape, Frame, Layout, frames_from_recording
+from vtt.viewer.live import LiveSink
+from vtt.viewer.server import TrussViewer
+from vtt.viewer.sources import load_log, load_recording
+
+NODE = "n3"
+DURATION = 0.4
+LIFT = np.array([0.0, 0.0, 0.05])
+
+
+@pytest.fixture(scope="module")
+def watched_run():
+    """A 0.4 s lift of n3 on the twin with a box beside it, watched live."""
+    truss = configuration("tetrahedron")
+    box = Box("crate", (0.2, 0.2, 0.2), 0.5, (1.0, 1.0, 0.1))
+    scene = Scene(truss, boxes=(box,))
+    backend = SimBackend(scene, seed=0)
+    controller = make_controller("paper", truss, ControllerConfig(controlled_nodes=(NODE,)))
+    start = truss.positions[truss.node_index(NODE)].copy()
+
+    def reference(t: float) -> Reference:
+        return Reference({NODE: start + LIFT * min(t / DURATION, 1.0)})
+
+    layout = Layout.of_truss(truss, (NODE,), (BoxShape("crate", box.size, box.position),))
+    with TrussViewer(layout, live=True) as viewer:
+        sink = LiveSink(viewer, record=backend.record)
+        recording = run(controller, backend, reference, DURATION, CONTROL_PERIOD, on_tick=sink)
+        frames = [viewer.frame(i) for i in range(viewer.frame_count)]
+    return truss, layout, recording, frames, reference
+
+
+def assert_same_frames(a: list[Frame], b: list[Frame], atol: float = 0.0) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        assert x.time == pytest.approx(y.time, abs=1e-12)
+        for name in ("node_positions", "member_forces", "targets", "grasp_points"):
+            np.testing.assert_allclose(getattr(x, name), getattr(y, name), atol=atol)
+        np.testing.assert_allclose(x.box_positions, y.box_positions, atol=atol)
+
+
+def test_live_frames_show_the_twin_the_targets_and_the_measured_grasp_points(watched_run):
+    truss, layout, recording, frames, reference = watched_run
+    s = recording.signals
+    assert len(frames) == len(s["time"]) == round(DURATION / CONTROL_PERIOD)
+    k = truss.node_index(NODE)
+    for i, frame in enumerate(frames):
+        assert frame.time == pytest.approx(s["time"][i])
+        np.testing.assert_array_equal(frame.node_positions, s["true_node_positions"][i])
+        np.testing.assert_array_equal(frame.member_forces, s["force"][i])  # the load cells
+        np.testing.assert_allclose(frame.targets[0], reference(frame.time).positions[NODE])
+        measured = forward_kinematics(truss, s["length"][i]).positions[k]
+        np.testing.assert_allclose(frame.grasp_points[0], measured, atol=1e-6)
+        np.testing.assert_array_equal(frame.box_positions[0], s["box_crate_position"][i])
+    assert frames[-1].targets[0, 2] > frames[0].targets[0, 2]  # the target rose
+    assert not frames[0].node_positions.flags.writeable
+
+
+def test_a_recording_and_its_log_give_the_frames_seen_live(watched_run, tmp_path):
+    truss, layout, recording, frames, _ = watched_run
+    np.testing.assert_equal(len(frames_from_recording(layout, recording.signals)), len(frames))
+    assert_same_frames(frames_from_recording(layout, recording.signals), frames)
+
+    path = recording.save(tmp_path / "run.npz")
+    assert_same_frames(load_recording(path, truss, (NODE,)).frames, frames)
+
+    log = write_columns(
+        tmp_path / "run.mcap", LogLayout.of_truss(truss, (NODE,)), recording.signals
+    )
+    source = load_log(log)
+    assert source.layout.target_nodes == (NODE,)
+    assert [b.name for b in source.layout.boxes] == ["crate"]
+    assert_same_frames(source.frames, frames)
+
+
+def test_without_node_positions_the_nodes_are_placed_from_the_measured_lengths(watched_run):
+    truss, layout, recording, frames, _ = watched_run
+    signals = {
+        k: v
+        for k, v in recording.signals.items()
+        if k not in ("node_positions", "true_node_positions")
+    }
+    placed = frames_from_recording(layout, signals)
+    for frame, row in zip(placed, recording.signals["length"], strict=True):
+        lengths = np.linalg.norm(np.diff(frame.node_positions[truss.member_nodes], axis=1), axis=2)
+        np.testing.assert_allclose(lengths[:, 0], row, atol=1e-6)
+    bare = Layout(
+        layout.name, layout.node_names, layout.member_names, layout.member_nodes, layout.positions
+    )
+    with pytest.raises(DisplayError, match="no node positions"):
+        frames_from_recording(bare, signals)
+
+
+def test_playback_plays_pauses_and_scrubs(watched_run):
+    _, layout, _, frames, _ = watched_run
+    with TrussViewer(layout) as viewer:
+        viewer.extend(frames)
+        assert viewer.wait_drawn() and viewer.shown == 0  # a recording opens paused at its start
+        viewer.show(7)
+        assert viewer.wait_drawn() and viewer.shown == 7
+        viewer.play()
+        deadline = time.monotonic() + 10.0
+        while viewer.shown < len(frames) - 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert viewer.shown == len(frames) - 1  # played to the end, then stopped
+        viewer.show(-3)
+        assert viewer.wait_drawn() and viewer.shown == len(frames) - 3
+        viewer.play(False)
+        time.sleep(0.3)
+        assert viewer.shown == len(frames) - 3  # paused stays
+        with pytest.raises(DisplayError, match="does not exist"):
+            viewer.show(len(frames))
+
+
+def test_a_frame_that_does_not_fit_the_layout_is_refused(watched_run):
+    _, layout, _, frames, _ = watched_run
+    frame = frames[0]
+    wrong = Frame(0.0, frame.node_positions[:-1], frame.member_forces, frame.targets,
+                  frame.grasp_points, frame.box_positions, frame.box_orientations)  # fmt: skip
+    with TrussViewer(layout) as viewer:
+        with pytest.raises(DisplayError, match="node_positions has shape"):
+            viewer.append(wrong)
+        viewer.append(frames[1])
+        with pytest.raises(DisplayError, match="comes after"):
+            viewer.append(frames[0])
+    with pytest.raises(DisplayError, match="do not exist"):
+        Layout.of_truss(configuration("tetrahedron"), ("n9",))
+
+
+def test_the_viewer_serves_on_loopback_and_refuses_a_port_in_use(watched_run):
+    _, layout, _, _, _ = watched_run
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(DisplayError, match=f"port {port} is in use"):
+            TrussViewer(layout, port)
+    with pytest.raises(DisplayError, match="port must be"):
+        TrussViewer(layout, 70000)
+    with TrussViewer(layout) as viewer:
+        assert viewer.url == f"http://127.0.0.1:{viewer.port}/"
+        assert viewer.server.get_host() == "127.0.0.1"
+
+
+def test_vtt_view_serves_a_log_until_interrupted(watched_run, tmp_path):
+    truss, _, recording, _, _ = watched_run
+    log = write_columns(
+        tmp_path / "run.mcap", LogLayout.of_truss(truss, (NODE,)), recording.signals
+    )
+    port = free_port()
+    command = [sys.executable, "-m", "vtt.cli", "view", str(log), "--port", str(port)]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        page = None
+        deadline = time.monotonic() + 60.0
+        while page is None and time.monotonic() < deadline and process.poll() is None:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as answer:
+                    page = answer.read().decode()
+            except OSError:
+                time.sleep(0.2)
+        assert page is not None and "<html" in page.lower(), process.stderr.read()
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=30)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait(10)
+    assert process.returncode == 130, err
+    assert f"viewer at http://127.0.0.1:{port}/" in out
+    assert f"{len(recording['time'])} frames" in out
+
+
+def test_vtt_view_refuses_what_it_cannot_show_in_one_line(tmp_path, capsys, watched_run):
+    _, _, recording, _, _ = watched_run
+    (tmp_path / "notes.txt").write_text("x")
+    assert main(["view", str(tmp_path / "notes.txt")]) == 2
+    assert "is not a run log (.mcap) or a recording (.npz)" in capsys.readouterr().err
+    assert main(["view", str(tmp_path / "missing.mcap")]) == 2
+    assert "no such file" in capsys.readouterr().err
+    path = recording.save(tmp_path / "run.npz")
+    assert main(["view", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert "does not name a library truss" in err and len(err.strip().splitlines()) == 1
+    assert main(["view", str(path), "--truss", "pyramid"]) == 2
+    assert "has members" in capsys.readouterr().err
