@@ -32,6 +32,9 @@ DRAW_RATE = 30.0
 #: Playback speeds offered, as multiples of real time.
 SPEEDS = ("0.25", "0.5", "1", "2", "4", "10")
 
+#: Where a node's name is written, from the node [m]: above its disc, not over it.
+LABEL_OFFSET = np.array([0.0, 0.0, 1.5 * NODE_SPHERE_RADIUS])
+
 #: Width of a member's line on the screen [px], wide enough to read its colour.
 MEMBER_WIDTH = 6.0
 
@@ -74,6 +77,18 @@ def colour_scale_image(force_scale: float, width: int = 256, height: int = 14) -
 
 def _uint8(rgb: np.ndarray) -> np.ndarray:
     return (255 * np.asarray(rgb) + 0.5).astype(np.uint8)
+
+
+def _flat(rgb: tuple[int, int, int], shape: tuple[int, ...]) -> np.ndarray:
+    """One colour for every point of line segments of ``shape`` (S, 2, 3)."""
+    return np.broadcast_to(np.array(rgb, np.uint8), shape).copy()
+
+
+def _crosses(points: np.ndarray, half: float) -> np.ndarray:
+    """Three axis-aligned segments of half-length ``half`` [m] through each point: (3K, 2, 3)."""
+    arms = half * np.eye(3)
+    ends = np.stack([points[:, None, :] - arms, points[:, None, :] + arms], axis=2)
+    return ends.reshape(-1, 2, 3).astype(np.float32)
 
 
 class TrussViewer:
@@ -261,37 +276,42 @@ class TrussViewer:
             "/truss/nodes",
             P,
             NODE_RGB,
-            point_size=2 * NODE_SPHERE_RADIUS,
+            point_size=1.5 * NODE_SPHERE_RADIUS,
             point_shape="circle",
+            point_shading="flat",
             precision="float32",
         )
         self._labels = [
-            scene.add_label(f"/truss/labels/{name}", name, position=P[i], anchor="bottom-left")
+            scene.add_label(
+                f"/truss/labels/{name}", name, position=P[i] + LABEL_OFFSET, anchor="bottom-left"
+            )
             for i, name in enumerate(layout.node_names)
         ]
         k = len(self.layout.target_nodes)
-        self._targets, self._grasp = (
-            scene.add_point_cloud(
+        self._targets = scene.add_point_cloud(
+            "/targets/positions",
+            np.zeros((max(k, 1), 3)),
+            TARGET_RGB,
+            point_size=1.75 * NODE_SPHERE_RADIUS,
+            point_shape="diamond",
+            point_shading="flat",
+            precision="float32",
+            visible=False,
+        )
+        # A grasp point is at its node: a cross whose arms reach out of the node's disc.
+        self._grasp, self._errors = (
+            scene.add_line_segments(
                 f"/targets/{name}",
-                np.zeros((max(k, 1), 3)),
+                np.zeros((count * max(k, 1), 2, 3)),
                 rgb,
-                point_size=1.2 * NODE_SPHERE_RADIUS,
-                point_shape=shape,
-                precision="float32",
+                thickness=width,
+                thickness_units="screen",
                 visible=False,
             )
-            for name, rgb, shape in (
-                ("positions", TARGET_RGB, "diamond"),
-                ("grasp_points", GRASP_RGB, "circle"),
+            for name, count, rgb, width in (
+                ("grasp_points", 3, GRASP_RGB, 3.0),
+                ("errors", 1, TARGET_RGB, 2.0),
             )
-        )
-        self._errors = scene.add_line_segments(
-            "/targets/errors",
-            np.zeros((max(k, 1), 2, 3)),
-            TARGET_RGB,
-            thickness=2.0,
-            thickness_units="screen",
-            visible=False,
         )
         self._boxes = []
         for box in self.layout.boxes:
@@ -318,17 +338,16 @@ class TrussViewer:
             self._members.colors = self._member_colours(frame.member_forces)
             self._nodes.points = P.astype(np.float32)
             for label, position in zip(self._labels, P, strict=True):
-                label.position = tuple(position)
+                label.position = tuple(position + LABEL_OFFSET)
             targets, grasp = frame.targets, frame.grasp_points
             shown = np.isfinite(targets).all(axis=1)
             if shown.any():
                 self._targets.points = targets[shown].astype(np.float32)
-                self._grasp.points = grasp[shown].astype(np.float32)
-                pairs = np.stack([grasp[shown], targets[shown]], axis=1)
-                self._errors.points = pairs.astype(np.float32)
-                self._errors.colors = np.broadcast_to(
-                    np.array(TARGET_RGB, np.uint8), pairs.shape
-                ).copy()
+                self._grasp.points = _crosses(grasp[shown], 2 * NODE_SPHERE_RADIUS)
+                self._grasp.colors = _flat(GRASP_RGB, self._grasp.points.shape)
+                errors = np.stack([grasp[shown], targets[shown]], axis=1).astype(np.float32)
+                self._errors.points = errors
+                self._errors.colors = _flat(TARGET_RGB, errors.shape)
             for handle in (self._targets, self._grasp, self._errors):
                 handle.visible = bool(shown.any())
             for handle, position, quat in zip(
@@ -368,7 +387,7 @@ class TrussViewer:
         gui.add_image(colour_scale_image(scale), format="png")
         gui.add_markdown(
             f"tension −{scale:g} N ← grey 0 → +{scale:g} N compression  \n"
-            "◆ target · ● measured grasp point"
+            "green ◆ target · orange ✚ measured grasp point, a line between them"
         )
 
     def _on_slider(self, event: Any) -> None:
