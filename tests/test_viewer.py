@@ -20,12 +20,12 @@ import numpy as np
 import pytest
 from browser import free_port
 
-from vtt.backends.runner import run
 from vtt.cli import main
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
 from vtt.core.runlog import LogLayout, write_columns
+from vtt.core.runner import run
 from vtt.errors import DisplayError
 from vtt.sim.backend import SimBackend
 from vtt.sim.scene import Box, Scene
@@ -56,8 +56,8 @@ def watched_run():
 
     layout = Layout.of_truss(truss, (NODE,), (BoxShape("crate", box.size, box.position),))
     with TrussViewer(layout, live=True) as viewer:
-        sink = LiveSink(viewer, record=backend.record)
-        recording = run(controller, backend, reference, DURATION, CONTROL_PERIOD, on_tick=sink)
+        sink = LiveSink(viewer)
+        recording = run(controller, backend, reference, DURATION, CONTROL_PERIOD, sinks=[sink])
         frames = [viewer.frame(i) for i in range(viewer.frame_count)]
     return truss, layout, recording, frames, reference
 

@@ -12,7 +12,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from vtt.backends.runner import Recording
+from vtt.core.recorder import Recording
 from vtt.core.runlog import LogLayout, write_columns
 from vtt.experiments import manipulation
 from vtt.experiments.common import SimParams, TrialSpec

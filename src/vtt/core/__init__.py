@@ -1,1 +1,10 @@
-"""Core: the backend seam, its typed records, the runner, the logs and the ROS 2 message layer."""
+"""The core layer: the seam between controllers, experiments and every backend.
+
+:mod:`vtt.core.signals` (the typed records: observations, commands, module
+settings, controller diagnostics), :mod:`vtt.core.backend` (the interface the
+simulator, the emulator and the hardware bridge implement),
+:mod:`vtt.core.recorder` (declared columns, recordings), :mod:`vtt.core.runner`
+(the control loop), :mod:`vtt.core.mock` (a backend without physics), and the
+logs: :mod:`vtt.core.runlog` (MCAP run logs), :mod:`vtt.core.ros2msg` and
+:mod:`vtt.core.cdr` (the ROS 2 message layer). Imports neither MuJoCo nor serial.
+"""

@@ -215,7 +215,9 @@ def _measured_pose(
     """The measured node positions (N, 3) [m]: the controller's, or the FK of the lengths."""
     shape = (len(layout.node_names), 3)
     if "node_positions" in signals:
-        return _positions(signals["node_positions"], shape, "'node_positions'")
+        pose = _positions(signals["node_positions"], shape, "'node_positions'")
+        if np.isfinite(pose).all() or layout.truss is None:
+            return pose  # (NaN on a tick the controller computed no pose)
     truss = layout.truss
     if "length" not in signals or truss is None:
         raise DisplayError(

@@ -1,51 +1,36 @@
-"""Watching a run while it goes: the runner's per-tick callback that feeds a viewer.
+"""Watching a run while it goes: a row sink of the runner that feeds a viewer.
 
-Pass a :class:`LiveSink` as ``on_tick`` to the runner; each control tick it
-builds a :class:`~vtt.viewer.frames.Frame` from what the modules report (forces,
-lengths), what the controller computed (its ``info``: the measured pose, the
-targets) and, when given, the backend's own record (the twin's true pose and
-objects), and appends it to the viewer.
+Give a :class:`LiveSink` to the runner (``vtt.core.runner.run(..., sinks=[sink])``):
+it gets every row as the recorder does, once per control tick (the modules'
+forces and lengths, the controller's diagnostics with the measured pose and the
+targets, the backend's own signals such as the twin's true pose and objects),
+turns it into a :class:`~vtt.viewer.frames.Frame` by the same function that reads
+a recording, and appends it to the viewer.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
-from vtt.signals import Command, Observation
+from vtt.core.recorder import Column
 from vtt.viewer.frames import Frame, frame_from_signals
 from vtt.viewer.server import TrussViewer
 
 
 class LiveSink:
-    """``on_tick(t, observation, command)`` that shows each tick in ``viewer``.
+    """A :class:`vtt.core.recorder.RowSink` that shows each tick of a run in ``viewer``."""
 
-    Args:
-        viewer: The viewer to feed; its layout names the truss and objects.
-        record: Called each tick for the backend's extra signals (e.g. a twin's
-            ``backend.record``: its true node positions, its objects' positions).
-        then: Another ``on_tick`` to call after it; its answer (True stops the
-            run) is returned.
-    """
-
-    def __init__(
-        self,
-        viewer: TrussViewer,
-        record: Callable[[], Mapping[str, Any]] | None = None,
-        then: Callable[[float, Observation, Command], bool | None] | None = None,
-    ) -> None:
+    def __init__(self, viewer: TrussViewer) -> None:
         self.viewer = viewer
-        self._record = record
-        self._then = then
-        self._members = viewer.layout.member_names
         self._last: Frame | None = None
 
-    def __call__(self, t: float, obs: Observation, cmd: Command) -> bool | None:
-        signals: dict[str, Any] = dict(self._record()) if self._record is not None else {}
-        signals.update(cmd.info)
-        states = [obs.modules[m] for m in self._members]
-        signals["force"] = [s.force for s in states]
-        signals["length"] = [s.length for s in states]
-        self._last = frame_from_signals(self.viewer.layout, t, signals, self._last)
+    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
+        self._last = None
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self._last = frame_from_signals(self.viewer.layout, row["time"], row, self._last)
         self.viewer.append(self._last)
-        return None if self._then is None else self._then(t, obs, cmd)
+
+    def close(self) -> None:
+        """Nothing to release: the viewer keeps the frames and goes on serving."""

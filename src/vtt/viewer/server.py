@@ -340,7 +340,7 @@ class TrussViewer:
             for label, position in zip(self._labels, P, strict=True):
                 label.position = tuple(position + LABEL_OFFSET)
             targets, grasp = frame.targets, frame.grasp_points
-            shown = np.isfinite(targets).all(axis=1)
+            shown = np.isfinite(targets).all(axis=1) & np.isfinite(grasp).all(axis=1)
             if shown.any():
                 self._targets.points = targets[shown].astype(np.float32)
                 self._grasp.points = _crosses(grasp[shown], 2 * NODE_SPHERE_RADIUS)

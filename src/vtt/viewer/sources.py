@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from vtt.backends.runner import Recording
+from vtt.core.recorder import Recording
 from vtt.core.runlog import read_log
 from vtt.errors import DisplayError
 from vtt.truss.library import CONFIGURATIONS, configuration
