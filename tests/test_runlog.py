@@ -8,12 +8,14 @@ streaming reader reads up to the kill, and that recovery turns into a finished o
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import struct
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
@@ -25,14 +27,20 @@ from mcap.stream_reader import StreamReader
 from mcap_ros2.decoder import DecoderFactory
 from rosbags.highlevel import AnyReader
 
-from vtt.backends.runner import Recording
 from vtt.cli import main
+from vtt.control.config import CONTROL_PERIOD, ControllerConfig
+from vtt.control.reference import Reference
+from vtt.control.registry import make_controller
 from vtt.core.mcapio import McapWriter, read_records, recover
-from vtt.core.runlog import LogLayout, RunLog, force_colour, read_log, write_columns
+from vtt.core.mock import MockBackend
+from vtt.core.recorder import Column, Recording
+from vtt.core.runlog import LogLayout, RunLog, force_colour, read_log, write_recording
+from vtt.core.runner import module_columns, run
 from vtt.errors import LogFileError
 from vtt.experiments import manipulation
 from vtt.experiments.common import SimParams, TrialSpec
-from vtt.truss.library import double_tetrahedron
+from vtt.truss.kinematics import lengths_from_positions
+from vtt.truss.library import TARGET_NODES, configuration, double_tetrahedron
 from vttmod.modes import STATUS_SENSOR
 
 GRASP_NODES = tuple(manipulation.GRASP_NODES[manipulation.CONFIGURATION])
@@ -60,7 +68,7 @@ def log_path(
     recording: Recording, layout: LogLayout, tmp_path_factory: pytest.TempPathFactory
 ) -> Path:
     path = tmp_path_factory.mktemp("log") / "run.mcap"
-    return write_columns(path, layout, recording.signals, recording.metadata)
+    return write_recording(path, layout, recording)
 
 
 def _decoded(path: Path) -> dict[str, list[tuple[int, object]]]:
@@ -80,6 +88,7 @@ def test_every_column_round_trips_equal_to_the_recording(
     assert log.complete
     assert log.layout == layout
     assert list(log.signals) == list(recording.signals)
+    assert log.columns == recording.columns and len(log.columns) == len(recording.signals)
     for name, value in recording.signals.items():
         back = log.signals[name]
         assert back.dtype == value.dtype and back.shape == value.shape, name
@@ -174,9 +183,10 @@ def test_a_module_fault_reaches_diagnostics_at_once(tmp_path: Path) -> None:
     layout = LogLayout(members=("m0", "m1"))
     path = tmp_path / "fault.mcap"
     with RunLog(path, layout) as log:
+        log.open(module_columns(2)[:1] + module_columns(2)[4:6], {})
         for k in range(10):
             status = [0, STATUS_SENSOR if k >= 7 else 0]
-            log.tick({"time": 0.01 * k, "mode": [1, 1], "status": status})
+            log.write({"time": 0.01 * k, "mode": [1, 1], "status": status})
     diagnostics = _decoded(path)["/diagnostics"]
     assert [t for t, _ in diagnostics] == [0, 70_000_000]  # the first tick, then the change
     faulty = diagnostics[-1][1].status[1]
@@ -185,17 +195,22 @@ def test_a_module_fault_reaches_diagnostics_at_once(tmp_path: Path) -> None:
 
 
 def test_chunks_hold_at_most_a_second_of_data(log_path: Path) -> None:
-    with log_path.open("rb") as stream:
-        chunks = [r for r in StreamReader(stream, emit_chunks=True).records if isinstance(r, Chunk)]
+    chunks = _chunk_times(log_path)
     assert len(chunks) >= 7  # 7.5 s of data
-    assert all(c.message_end_time - c.message_start_time < 10**9 for c in chunks)
+    assert all(end - start < 10**9 for start, end in chunks)
 
 
-def test_a_column_that_changes_shape_is_refused(tmp_path: Path) -> None:
+def test_a_row_that_does_not_match_the_declared_columns_is_refused(tmp_path: Path) -> None:
+    columns = (Column("time", (), "float64", "s", ""), Column("x", (2,), "float64", "m", ""))
     with RunLog(tmp_path / "bad.mcap", LogLayout(members=("m0",))) as log:
-        log.tick({"time": 0.0, "x": [1.0, 2.0]})
-        with pytest.raises(LogFileError, match="'x' changed shape"):
-            log.tick({"time": 0.1, "x": [1.0]})
+        log.open(columns, {})
+        log.write({"time": 0.0, "x": [1.0, 2.0]})
+        with pytest.raises(LogFileError, match="'x' expects shape"):
+            log.write({"time": 0.1, "x": [1.0]})
+        with pytest.raises(
+            LogFileError, match=r"missing columns \['x'\], undeclared columns \['y'\]"
+        ):
+            log.write({"time": 0.1, "y": [1.0]})
 
 
 def test_a_file_cut_anywhere_reads_its_complete_chunks(tmp_path: Path) -> None:
@@ -230,12 +245,14 @@ _KILLED_WRITER = textwrap.dedent(
     """
     import sys, time
     from vtt.core.runlog import LogLayout, RunLog
+    from vtt.core.runner import module_columns
 
     layout = LogLayout(members=("m0", "m1", "m2"))
     log = RunLog(sys.argv[1], layout)
+    log.open(module_columns(3)[:3], {"task": "killed"})
     for k in range(100_000):  # 100 ticks a second, in real time, until killed
         t = 0.01 * k
-        log.tick({"time": t, "length": [1.0 + t, 1.1, 1.2], "force": [t, 0.0, -t]})
+        log.write({"time": t, "length": [1.0 + t, 1.1, 1.2], "force": [t, 0.0, -t]})
         if k % 50 == 0:
             print(f"{t:.2f}", flush=True)
         time.sleep(0.01)
@@ -288,6 +305,7 @@ def test_export_npz_equals_the_recording(
     assert main(["export", str(log_path), "--npz", "-o", str(out)]) == 0
     exported = Recording.load(out)
     assert exported.members == recording.members
+    assert exported.columns == recording.columns
     assert exported.metadata == recording.metadata
     for name, value in recording.signals.items():
         assert np.array_equal(exported[name], value, equal_nan=value.dtype.kind == "f"), name
@@ -300,3 +318,68 @@ def test_recover_of_a_finished_log_keeps_every_message(log_path: Path, tmp_path:
     assert {k: len(v) for k, v in _decoded(out).items()} == {
         k: len(v) for k, v in _decoded(log_path).items()
     }
+
+
+def test_the_runner_streams_every_declared_column_into_the_log(tmp_path: Path) -> None:
+    truss = configuration("tetrahedron")
+    node = TARGET_NODES["tetrahedron"]
+    start = truss.positions[truss.node_index(node)].copy()
+    lengths = lengths_from_positions(truss, truss.positions)
+    backend = MockBackend(dict(zip(truss.member_names, lengths.tolist(), strict=True)))
+
+    def reference(t: float) -> Reference:  # one rejected tick: its reason is a text column
+        if round(t / CONTROL_PERIOD) == 4:
+            return Reference({node: np.full(3, np.nan)})
+        return Reference({node: start}, {node: np.array([0.0, 0.0, 2.0])})
+
+    controller = make_controller("paper", truss, ControllerConfig((node,)))
+    path = tmp_path / "run.mcap"
+    sink = RunLog(path, LogLayout.of_truss(truss, (node,)))
+    recording = run(
+        controller, backend, reference, 0.3, CONTROL_PERIOD, {"task": "t"}, sinks=[sink]
+    )
+    assert sink.closed
+
+    log = read_log(path)
+    assert log.columns == recording.columns
+    assert [c.name for c in log.columns] == list(recording.signals)
+    assert log.metadata == recording.metadata
+    for name, value in recording.signals.items():
+        back = log.signals[name]
+        assert back.dtype == value.dtype and back.shape == value.shape, name
+        assert np.array_equal(back, value, equal_nan=value.dtype.kind == "f"), name
+    assert any(recording["rejected"])  # the text column carried something
+
+    with AnyReader([path]) as reader:
+        connections = [c for c in reader.connections if c.topic == "/vtt/signals/rejected"]
+        texts = [
+            reader.deserialize(raw, c.msgtype).data for c, _, raw in reader.messages(connections)
+        ]
+    assert texts == list(recording["rejected"])
+
+
+def _chunk_times(path: Path) -> list[tuple[int, int]]:
+    with path.open("rb") as stream:
+        records = StreamReader(stream, emit_chunks=True).records
+        return [(r.message_start_time, r.message_end_time) for r in records if isinstance(r, Chunk)]
+
+
+def test_a_chunk_closes_after_its_wall_time_but_never_inside_one_instant(tmp_path: Path) -> None:
+    path = tmp_path / "wall.mcap"
+    with path.open("wb") as stream:
+        writer = McapWriter(stream, chunk_seconds=0.05)
+        channel = writer.add_channel("/x", writer.add_schema("t", "ros2msg", b"float64 data\n"))
+        for instant in range(3):  # 1 ns of message time apart, slower than 0.05 s of wall time
+            for _ in range(3):
+                writer.write(channel, instant, b"\x00\x01\x00\x00" + bytes(8))
+                time.sleep(0.03)
+        writer.finish()
+    assert _chunk_times(path) == [(0, 0), (1, 1), (2, 2)]
+
+
+def test_log_info_lists_the_topics(log_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["log", "info", str(log_path), "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["complete"] is True
+    assert info["topics"]["/vtt/member_states"]["type"] == "sensor_msgs/msg/JointState"
+    assert info["messages"] == sum(t["messages"] for t in info["topics"].values())

@@ -77,8 +77,13 @@ class ModuleTimeout(BackendError, TimeoutError):
     """A member module did not answer in time."""
 
 
-class DisplayError(VttError, ValueError):
-    """A picture or view was asked for with invalid settings (colour scale, port, frames)."""
+class UnsupportedSettingError(BackendError, ValueError):
+    """A backend cannot apply a module setting (the message names the field and why)."""
+
+
+class RecordingError(VttError, ValueError):
+    """A tick's values do not match the recorder's declared columns, or a saved
+    recording cannot be read."""
 
 
 class MessageError(VttError, ValueError):
@@ -89,13 +94,8 @@ class LogFileError(VttError, ValueError):
     """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
 
 
-class UnsupportedSettingError(BackendError, ValueError):
-    """A backend cannot apply a module setting (the message names the field and why)."""
-
-
-class RecordingError(VttError, ValueError):
-    """A tick's values do not match the recorder's declared columns, or a saved
-    recording cannot be read."""
+class DisplayError(VttError, ValueError):
+    """A picture or view was asked for with invalid settings (colour scale, port, frames)."""
 
 
 class MissingDependencyError(VttError, ImportError):

@@ -122,6 +122,7 @@ _DEFINITIONS: dict[str, str] = {
     "std_msgs/msg/Header": "builtin_interfaces/Time stamp\nstring frame_id\n",
     "std_msgs/msg/Empty": "",
     "std_msgs/msg/Float64": "float64 data\n",
+    "std_msgs/msg/String": "string data\n",
     "std_msgs/msg/ColorRGBA": "float32 r\nfloat32 g\nfloat32 b\nfloat32 a\n",
     "std_msgs/msg/MultiArrayDimension": "string label\nuint32 size\nuint32 stride\n",
     "std_msgs/msg/MultiArrayLayout": "MultiArrayDimension[] dim\nuint32 data_offset\n",
