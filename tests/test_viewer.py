@@ -9,12 +9,16 @@ serves a log over HTTP on 127.0.0.1 until interrupted.
 
 from __future__ import annotations
 
+import selectors
 import signal
 import socket
 import subprocess
 import sys
 import time
 import urllib.request
+from collections.abc import Callable
+from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -24,13 +28,15 @@ from vtt.cli import main
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
-from vtt.core.runlog import LogLayout, write_columns
+from vtt.core.recorder import Recording
+from vtt.core.runlog import LogLayout, RunLog
 from vtt.core.runner import run
 from vtt.errors import DisplayError
 from vtt.sim.backend import SimBackend
 from vtt.sim.scene import Box, Scene
 from vtt.truss.kinematics import forward_kinematics
 from vtt.truss.library import configuration
+from vtt.truss.model import Truss
 from vtt.viewer.frames import BoxShape, Frame, Layout, frames_from_recording
 from vtt.viewer.live import LiveSink
 from vtt.viewer.server import TrussViewer
@@ -41,9 +47,18 @@ DURATION = 0.4
 LIFT = np.array([0.0, 0.0, 0.05])
 
 
+class Watched(NamedTuple):
+    truss: Truss
+    layout: Layout
+    recording: Recording
+    frames: list[Frame]
+    reference: Callable[[float], Reference]
+    log: Path
+
+
 @pytest.fixture(scope="module")
-def watched_run():
-    """A 0.4 s lift of n3 on the twin with a box beside it, watched live."""
+def watched_run(tmp_path_factory) -> Watched:
+    """A 0.4 s lift of n3 on the twin with a box beside it, watched live and logged."""
     truss = configuration("tetrahedron")
     box = Box("crate", (0.2, 0.2, 0.2), 0.5, (1.0, 1.0, 0.1))
     scene = Scene(truss, boxes=(box,))
@@ -56,10 +71,13 @@ def watched_run():
 
     layout = Layout.of_truss(truss, (NODE,), (BoxShape("crate", box.size, box.position),))
     with TrussViewer(layout, live=True) as viewer:
-        sink = LiveSink(viewer)
-        recording = run(controller, backend, reference, DURATION, CONTROL_PERIOD, sinks=[sink])
+        log = RunLog(
+            tmp_path_factory.mktemp("log") / "run.mcap", LogLayout.of_truss(truss, (NODE,))
+        )
+        sinks = [LiveSink(viewer), log]
+        recording = run(controller, backend, reference, DURATION, CONTROL_PERIOD, sinks=sinks)
         frames = [viewer.frame(i) for i in range(viewer.frame_count)]
-    return truss, layout, recording, frames, reference
+    return Watched(truss, layout, recording, frames, reference, log.path)
 
 
 def assert_same_frames(a: list[Frame], b: list[Frame], atol: float = 0.0) -> None:
@@ -72,7 +90,7 @@ def assert_same_frames(a: list[Frame], b: list[Frame], atol: float = 0.0) -> Non
 
 
 def test_live_frames_show_the_twin_the_targets_and_the_measured_grasp_points(watched_run):
-    truss, layout, recording, frames, reference = watched_run
+    truss, _, recording, frames, reference, _ = watched_run
     s = recording.signals
     assert len(frames) == len(s["time"]) == round(DURATION / CONTROL_PERIOD)
     k = truss.node_index(NODE)
@@ -89,24 +107,21 @@ def test_live_frames_show_the_twin_the_targets_and_the_measured_grasp_points(wat
 
 
 def test_a_recording_and_its_log_give_the_frames_seen_live(watched_run, tmp_path):
-    truss, layout, recording, frames, _ = watched_run
+    truss, layout, recording, frames, _, log = watched_run
     np.testing.assert_equal(len(frames_from_recording(layout, recording.signals)), len(frames))
     assert_same_frames(frames_from_recording(layout, recording.signals), frames)
 
     path = recording.save(tmp_path / "run.npz")
     assert_same_frames(load_recording(path, truss, (NODE,)).frames, frames)
 
-    log = write_columns(
-        tmp_path / "run.mcap", LogLayout.of_truss(truss, (NODE,)), recording.signals
-    )
-    source = load_log(log)
+    source = load_log(log)  # streamed by the runner beside the viewer
     assert source.layout.target_nodes == (NODE,)
     assert [b.name for b in source.layout.boxes] == ["crate"]
     assert_same_frames(source.frames, frames)
 
 
 def test_without_node_positions_the_nodes_are_placed_from_the_measured_lengths(watched_run):
-    truss, layout, recording, frames, _ = watched_run
+    truss, layout, recording, _, _, _ = watched_run
     signals = {
         k: v
         for k, v in recording.signals.items()
@@ -124,7 +139,7 @@ def test_without_node_positions_the_nodes_are_placed_from_the_measured_lengths(w
 
 
 def test_playback_plays_pauses_and_scrubs(watched_run):
-    _, layout, _, frames, _ = watched_run
+    _, layout, _, frames, _, _ = watched_run
     with TrussViewer(layout) as viewer:
         viewer.extend(frames)
         assert viewer.wait_drawn() and viewer.shown == 0  # a recording opens paused at its start
@@ -145,7 +160,7 @@ def test_playback_plays_pauses_and_scrubs(watched_run):
 
 
 def test_a_frame_that_does_not_fit_the_layout_is_refused(watched_run):
-    _, layout, _, frames, _ = watched_run
+    _, layout, _, frames, _, _ = watched_run
     frame = frames[0]
     wrong = Frame(0.0, frame.node_positions[:-1], frame.member_forces, frame.targets,
                   frame.grasp_points, frame.box_positions, frame.box_orientations)  # fmt: skip
@@ -160,7 +175,7 @@ def test_a_frame_that_does_not_fit_the_layout_is_refused(watched_run):
 
 
 def test_the_viewer_serves_on_loopback_and_refuses_a_port_in_use(watched_run):
-    _, layout, _, _, _ = watched_run
+    _, layout, _, _, _, _ = watched_run
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
@@ -175,36 +190,35 @@ def test_the_viewer_serves_on_loopback_and_refuses_a_port_in_use(watched_run):
 
 
 def test_vtt_view_serves_a_log_until_interrupted(watched_run, tmp_path):
-    truss, _, recording, _, _ = watched_run
-    log = write_columns(
-        tmp_path / "run.mcap", LogLayout.of_truss(truss, (NODE,)), recording.signals
-    )
+    _, _, recording, _, _, log = watched_run
     port = free_port()
     command = [sys.executable, "-m", "vtt.cli", "view", str(log), "--port", str(port)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        page = None
+        lines = []  # what it prints before it serves: the frames, then the address
         deadline = time.monotonic() + 60.0
-        while page is None and time.monotonic() < deadline and process.poll() is None:
-            try:
-                with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=5) as answer:
-                    page = answer.read().decode()
-            except OSError:
-                time.sleep(0.2)
-        assert page is not None and "<html" in page.lower(), process.stderr.read()
+        with selectors.DefaultSelector() as selector:
+            selector.register(process.stdout, selectors.EVENT_READ)
+            while not any("viewer at" in line for line in lines):
+                assert time.monotonic() < deadline and process.poll() is None, process.stderr.read()
+                if selector.select(timeout=0.5):
+                    lines.append(process.stdout.readline())
+        with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as answer:
+            assert "<html" in answer.read().decode().lower()
         process.send_signal(signal.SIGINT)
         out, err = process.communicate(timeout=30)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait(10)
+    out = "".join(lines) + out
     assert process.returncode == 130, err
     assert f"viewer at http://127.0.0.1:{port}/" in out
     assert f"{len(recording['time'])} frames" in out
 
 
 def test_vtt_view_refuses_what_it_cannot_show_in_one_line(tmp_path, capsys, watched_run):
-    _, _, recording, _, _ = watched_run
+    _, _, recording, _, _, _ = watched_run
     (tmp_path / "notes.txt").write_text("x")
     assert main(["view", str(tmp_path / "notes.txt")]) == 2
     assert "is not a run log (.mcap) or a recording (.npz)" in capsys.readouterr().err

@@ -5,18 +5,21 @@ from __future__ import annotations
 
 import json
 import re
-from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from vtt.core.recorder import Recording
-from vtt.core.runlog import LogLayout, write_columns
-from vtt.experiments import manipulation
-from vtt.experiments.common import SimParams, TrialSpec
-from vtt.truss.library import configuration
+from vtt.control.config import CONTROL_PERIOD, ControllerConfig
+from vtt.control.reference import Reference
+from vtt.control.registry import make_controller
+from vtt.core.runlog import LogLayout, RunLog
+from vtt.core.runner import run
+from vtt.sim.backend import SimBackend
+from vtt.sim.scene import Scene
+from vtt.truss.library import GRASP_NODES, configuration
 from vtt.viewer.layouts import FOXGLOVE_LAYOUT, RVIZ_CONFIG
 
 #: The message type each rviz2 display class shows.
@@ -29,22 +32,19 @@ RVIZ_TYPES = {
 
 @pytest.fixture(scope="module")
 def log_topics(tmp_path_factory: pytest.TempPathFactory):
-    """Topic -> (type, first decoded message) of the log of a short xy-circle grasp."""
-    spec = TrialSpec(
-        "manipulation", "xy_circle/paper/seed1", "paper", 1,
-        {"trajectory": "xy_circle", "motion_time": 0.5},
-    )  # fmt: skip
-    out = tmp_path_factory.mktemp("trial")
-    result = manipulation.run_trial(spec, SimParams(), out)
-    assert result.recording is not None
-    recording = Recording.load(out / result.recording)
-    truss = configuration(manipulation.CONFIGURATION)
-    nodes = manipulation.GRASP_NODES[manipulation.CONFIGURATION]
-    path = write_columns(
-        out / "run.mcap", LogLayout.of_truss(truss, nodes), recording.signals, recording.metadata
-    )
+    """Topic -> (type, first decoded message) of the log of the grasp nodes of the double
+    tetrahedron pressing inwards for 0.3 s on the twin, streamed by the runner."""
+    truss = configuration("double_tetrahedron")
+    nodes = GRASP_NODES["double_tetrahedron"]
+    controller = make_controller("paper", truss, ControllerConfig(controlled_nodes=nodes))
+    start = {n: truss.positions[truss.node_index(n)].copy() for n in nodes}
+    squeeze = {nodes[0]: np.array([0.0, 5.0, 0.0]), nodes[1]: np.array([0.0, -5.0, 0.0])}
+    path = tmp_path_factory.mktemp("log") / "grasp.mcap"
+    log = RunLog(path, LogLayout.of_truss(truss, nodes))
+    backend = SimBackend(Scene(truss), seed=0)
+    run(controller, backend, lambda t: Reference(start, squeeze), 0.3, CONTROL_PERIOD, sinks=[log])
     topics: dict[str, tuple[str, object]] = {}
-    with Path(path).open("rb") as stream:
+    with path.open("rb") as stream:
         reader = make_reader(stream, decoder_factories=[DecoderFactory()])
         for schema, channel, _message, decoded in reader.iter_decoded_messages():
             topics.setdefault(channel.topic, (schema.name, decoded))
