@@ -9,11 +9,13 @@ serves a log over HTTP on 127.0.0.1 until interrupted.
 
 from __future__ import annotations
 
-import selectors
+import contextlib
+import queue
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 import urllib.request
 from collections.abc import Callable
@@ -194,24 +196,31 @@ def test_vtt_view_serves_a_log_until_interrupted(watched_run, tmp_path):
     port = free_port()
     command = [sys.executable, "-m", "vtt.cli", "view", str(log), "--port", str(port)]
     process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    printed: queue.Queue[str] = queue.Queue()  # its lines, read as they come
+    reader = threading.Thread(target=lambda: [printed.put(line) for line in process.stdout])
+    reader.start()
+    lines: list[str] = []
     try:
-        lines = []  # what it prints before it serves: the frames, then the address
         deadline = time.monotonic() + 60.0
-        with selectors.DefaultSelector() as selector:
-            selector.register(process.stdout, selectors.EVENT_READ)
-            while not any("viewer at" in line for line in lines):
-                assert time.monotonic() < deadline and process.poll() is None, process.stderr.read()
-                if selector.select(timeout=0.5):
-                    lines.append(process.stdout.readline())
+        while not any("viewer at" in line for line in lines):
+            if time.monotonic() > deadline or process.poll() is not None:
+                break
+            with contextlib.suppress(queue.Empty):
+                lines.append(printed.get(timeout=0.5))
+        assert any("viewer at" in line for line in lines), f"vtt view printed {lines}"
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as answer:
             assert "<html" in answer.read().decode().lower()
         process.send_signal(signal.SIGINT)
-        out, err = process.communicate(timeout=30)
+        process.wait(timeout=30)
     finally:
         if process.poll() is None:
             process.kill()
             process.wait(10)
-    out = "".join(lines) + out
+        reader.join(10)
+    process.stdout.close()
+    err = process.stderr.read()
+    process.stderr.close()
+    out = "".join(lines) + "".join(printed.queue)
     assert process.returncode == 130, err
     assert f"viewer at http://127.0.0.1:{port}/" in out
     assert f"{len(recording['time'])} frames" in out

@@ -136,8 +136,12 @@ class TrussViewer:
         self._follow = live
         self._play_time = 0.0
         self._stop = threading.Event()
-        self._build_scene()
-        self._build_gui(live)
+        try:
+            self._build_scene()
+            self._build_gui(live)
+        except BaseException:
+            self._server.stop()  # nothing is left serving after a failed start
+            raise
         self._thread = threading.Thread(target=self._loop, name="vtt-viewer", daemon=True)
         self._thread.start()
 
