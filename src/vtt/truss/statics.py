@@ -1,6 +1,6 @@
 """Statics of the truss: loads, node forces, member forces for wanted node forces, equilibrium.
 
-Conventions (DESIGN.md): member force ``λ_i > 0`` is compression (the member
+Conventions (docs/design.md): member force ``λ_i > 0`` is compression (the member
 pushes its nodes apart); the member forces on all nodes are ``Jᵀλ``; ``W`` is
 the external load other than contact; ``F = Jᵀλ + W`` is the force each node
 applies to what it touches; at equilibrium a free node has ``F_k = 0`` and a
@@ -352,14 +352,13 @@ def _stacked_pattern(truss: Truss, ks: Sequence[int]) -> _StackedPattern:
                 entries.append((3 * row + axis) * members.size + c)
                 near.append(c * width + 3 * k + axis)
                 far_entries.append(c * width + 3 * other + axis)
-    index = {"dtype": np.intp}
     return _StackedPattern(
         members,
-        np.array(node, **index),
-        np.array(far, **index),
-        np.array(entries, **index),
-        np.array(near, **index),
-        np.array(far_entries, **index),
+        np.array(node, dtype=np.intp),
+        np.array(far, dtype=np.intp),
+        np.array(entries, dtype=np.intp),
+        np.array(near, dtype=np.intp),
+        np.array(far_entries, dtype=np.intp),
     )
 
 
