@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: The layers, bottom first: (layer, module prefixes). The longest matching prefix wins.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("base", ("vtt.errors", "vttmod.hardware")),
+    ("base", ("vtt.errors", "vttmod.hardware", "vtt.colors")),
     ("module logic", ("vttmod",)),
     ("firmware", ("vttfw",)),
     ("truss model", ("vtt.truss",)),
