@@ -239,3 +239,23 @@ def test_vtt_view_refuses_what_it_cannot_show_in_one_line(tmp_path, capsys, watc
     assert "does not name a library truss" in err and len(err.strip().splitlines()) == 1
     assert main(["view", str(path), "--truss", "pyramid"]) == 2
     assert "has members" in capsys.readouterr().err
+
+
+def test_a_paced_sink_holds_the_run_back_to_its_speed(watched_run):
+    _, layout, recording, frames, _, _ = watched_run
+    rows = [
+        {name: values[k] for name, values in recording.signals.items()} for k in range(len(frames))
+    ]
+    with TrussViewer(layout, live=True) as viewer:
+        sink = LiveSink(viewer, speed=2.0)
+        sink.open(recording.columns, recording.metadata)
+        start = time.monotonic()
+        for row in rows:
+            sink.write(row)
+        elapsed = time.monotonic() - start
+        sink.close()
+        assert viewer.frame_count == len(frames)
+    assert elapsed >= rows[-1]["time"] / 2.0  # never ahead of twice the wall clock
+    for speed in (0.0, -1.0, float("nan")):
+        with pytest.raises(DisplayError, match="speed must be"):
+            LiveSink(viewer, speed=speed)
