@@ -263,8 +263,8 @@ class TrussViewer:
         span = float(np.ptp(P, axis=0).max()) or 1.0
         scene.add_grid(
             "/ground",
-            width=4 * span,
-            height=4 * span,
+            width=2.5 * span,
+            height=2.5 * span,
             cell_size=0.1,
             section_size=0.5,
             position=(float(P[:, 0].mean()), float(P[:, 1].mean()), low[2] - NODE_SPHERE_RADIUS),
@@ -329,7 +329,8 @@ class TrussViewer:
         camera = self._server.initial_camera
         centre = 0.5 * (P.min(axis=0) + P.max(axis=0))
         camera.look_at = tuple(centre)
-        camera.position = tuple(centre + 1.8 * span * np.array([0.8, -1.0, 0.6]))
+        view = np.array([0.8, -1.0, 0.6])  # from the front right, above: the whole truss in view
+        camera.position = tuple(centre + 1.3 * span * view / np.linalg.norm(view))
 
     def _member_colours(self, forces: np.ndarray) -> np.ndarray:
         rgb = _uint8(force_colors(forces, self.force_scale)[:, :3])
