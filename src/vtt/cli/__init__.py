@@ -21,17 +21,24 @@ from vtt.cli import (
     fk,
     info,
     log,
+    plot,
     report,
     reproduce,
+    run,
     sim,
     statics,
+    tasks,
+    video,
     view,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
-COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, view)
+COMMANDS = (
+    info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, tasks, run,
+    view, plot, video,
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
