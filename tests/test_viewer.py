@@ -34,15 +34,17 @@ from vtt.core.recorder import Recording
 from vtt.core.runlog import LogLayout, RunLog
 from vtt.core.runner import run
 from vtt.errors import DisplayError
+from vtt.session import run_task
 from vtt.sim.backend import SimBackend
 from vtt.sim.scene import Box, Scene
+from vtt.tasks.library import find_task
 from vtt.truss.kinematics import forward_kinematics
 from vtt.truss.library import configuration
 from vtt.truss.model import Truss
 from vtt.viewer.frames import BoxShape, Frame, Layout, frames_from_recording
 from vtt.viewer.live import LiveSink
 from vtt.viewer.server import TrussViewer
-from vtt.viewer.sources import load_log, load_recording
+from vtt.viewer.sources import layout_of_task, load_log, load_recording
 
 NODE = "n3"
 DURATION = 0.4
@@ -191,23 +193,23 @@ def test_the_viewer_serves_on_loopback_and_refuses_a_port_in_use(watched_run):
         assert viewer.server.get_host() == "127.0.0.1"
 
 
-def test_vtt_view_serves_a_log_until_interrupted(watched_run, tmp_path):
-    _, _, recording, _, _, log = watched_run
-    port = free_port()
-    command = [sys.executable, "-m", "vtt.cli", "view", str(log), "--port", str(port)]
-    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def serve_until_interrupted(arguments: list[str], port: int, ready: str) -> tuple[int, str]:
+    """Run ``vtt ARGUMENTS``; once it printed ``ready`` and serves a page on ``port``, Ctrl-C
+    it: (exit status, everything it printed). Every wait is bounded."""
+    command = [sys.executable, "-m", "vtt.cli", *arguments]
+    process = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     printed: queue.Queue[str] = queue.Queue()  # its lines, read as they come
     reader = threading.Thread(target=lambda: [printed.put(line) for line in process.stdout])
     reader.start()
     lines: list[str] = []
     try:
-        deadline = time.monotonic() + 60.0
-        while not any("viewer at" in line for line in lines):
+        deadline = time.monotonic() + 120.0
+        while not any(ready in line for line in lines):
             if time.monotonic() > deadline or process.poll() is not None:
                 break
             with contextlib.suppress(queue.Empty):
                 lines.append(printed.get(timeout=0.5))
-        assert any("viewer at" in line for line in lines), f"vtt view printed {lines}"
+        assert any(ready in line for line in lines), f"vtt printed {lines}"
         with urllib.request.urlopen(f"http://127.0.0.1:{port}/", timeout=10) as answer:
             assert "<html" in answer.read().decode().lower()
         process.send_signal(signal.SIGINT)
@@ -218,19 +220,52 @@ def test_vtt_view_serves_a_log_until_interrupted(watched_run, tmp_path):
             process.wait(10)
         reader.join(10)
     process.stdout.close()
-    err = process.stderr.read()
-    process.stderr.close()
-    out = "".join(lines) + "".join(printed.queue)
-    assert process.returncode == 130, err
+    return process.returncode, "".join(lines) + "".join(printed.queue)
+
+
+def test_vtt_view_serves_a_log_until_interrupted(watched_run):
+    _, _, recording, _, _, log = watched_run
+    port = free_port()
+    status, out = serve_until_interrupted(
+        ["view", str(log), "--port", str(port)], port, "viewer at"
+    )
+    assert status == 130, out
     assert f"viewer at http://127.0.0.1:{port}/" in out
     assert f"{len(recording['time'])} frames" in out
 
 
+def test_vtt_run_view_shows_the_run_and_serves_on_after_it(tmp_path):
+    port = free_port()
+    log = tmp_path / "run.mcap"
+    arguments = ["run", "grasp_xy_circle", "--duration", "0.3", "--log", str(log), "--view"]
+    arguments += ["--view-port", str(port), "--view-speed", "0"]
+    status, out = serve_until_interrupted(arguments, port, "the run is over")
+    assert status == 0, out  # the run's status: Ctrl-C after the run only ends the serving
+    assert f"viewer at http://127.0.0.1:{port}/" in out and "ok after 0.30 s" in out
+    assert len(load_log(log).frames) == 15  # the run went on while it was shown
+
+
+def test_a_task_watched_live_shows_its_objects_and_the_frames_of_its_recording():
+    task = find_task("grasp_xy_circle")
+    layout = layout_of_task(task)
+    assert layout.target_nodes == ("n3", "n7")
+    boxes = {box.name: box for box in layout.boxes}
+    assert boxes["cube"].size == pytest.approx((0.2, 0.2, 0.2))  # the paper's cube, sized
+    with TrussViewer(layout, live=True) as viewer:
+        result = run_task(task, "sim", duration=0.3, sinks=[LiveSink(viewer)])
+        frames = [viewer.frame(i) for i in range(viewer.frame_count)]
+    assert result.recording is not None
+    assert_same_frames(frames, frames_from_recording(layout, result.recording.signals))
+    cube = list(boxes).index("cube")
+    np.testing.assert_array_equal(
+        frames[-1].box_positions[cube], result.recording.signals["box_cube_position"][-1]
+    )
+
+
 def test_vtt_view_refuses_what_it_cannot_show_in_one_line(tmp_path, capsys, watched_run):
     _, _, recording, _, _, _ = watched_run
-    (tmp_path / "notes.txt").write_text("x")
-    assert main(["view", str(tmp_path / "notes.txt")]) == 2
-    assert "is not a run log (.mcap) or a recording (.npz)" in capsys.readouterr().err
+    assert main(["view", "no_such_task"]) == 2
+    assert "neither a library task" in capsys.readouterr().err
     assert main(["view", str(tmp_path / "missing.mcap")]) == 2
     assert "no such file" in capsys.readouterr().err
     path = recording.save(tmp_path / "run.npz")

@@ -29,7 +29,7 @@ from vtt.backends.factory import ScriptedTwin, robot_backend
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
-from vtt.core.recorder import Column, Recording
+from vtt.core.recorder import Column, Recording, RowSink
 from vtt.core.runlog import LogLayout, RunLog
 from vtt.core.runner import run
 from vtt.core.signals import Command, Observation
@@ -172,9 +172,11 @@ def run_task(
     stop: StopRequest | None = None,
     progress: TextIO | None = None,
     on_fault: Callable[[FaultEvent], None] | None = None,
+    sinks: Sequence[RowSink] = (),
 ) -> RunResult:
     """Run ``task`` on ``backend`` (``sim``, ``emulator`` or a robot file); see the module
-    docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes."""
+    docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes;
+    ``sinks`` get every row as it is recorded (a live viewer)."""
     truss = task_truss(task)
     preflight(task, truss)
     the_plan = plan(task, truss)
@@ -231,7 +233,9 @@ def run_task(
         return stop.requested
 
     metadata = {"task": task.name, "backend": backend}
-    sinks = [_LogWithResult(stream, supervisor)] if stream is not None else []
+    outputs: list[RowSink] = list(sinks)
+    if stream is not None:
+        outputs.append(_LogWithResult(stream, supervisor))
     start = robot.time
     try:
         check_start(task, truss, robot.read())
@@ -243,7 +247,7 @@ def run_task(
             CONTROL_PERIOD,
             metadata,
             on_tick,
-            sinks,
+            outputs,
             supervisor,
         )
         t = float(robot.time - start)

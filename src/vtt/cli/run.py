@@ -6,12 +6,46 @@ import argparse
 import json
 import signal
 import sys
+from typing import TYPE_CHECKING
 
 from vtt.cli.common import add_command
+from vtt.colors import FORCE_SCALE
+
+if TYPE_CHECKING:
+    from vtt.tasks.spec import Task
+    from vtt.viewer import LiveSink, TrussViewer
 
 #: Exit status of a run that ended with a fault, or was stopped from outside.
 EXIT_FAULT = 1
 EXIT_STOPPED = 130
+
+
+def live_viewer(
+    task: Task, port: int | None, speed: float, force_scale: float = FORCE_SCALE
+) -> tuple[TrussViewer, LiveSink]:
+    """A viewer of ``task`` and the sink that feeds it each tick, held to ``speed`` times
+    real time (0: as fast as the run goes); the address goes to stderr."""
+    from vtt.viewer import LiveSink, TrussViewer
+    from vtt.viewer.sources import layout_of_task
+
+    viewer = TrussViewer(layout_of_task(task), port, force_scale, live=True)
+    print(f"viewer at {viewer.url}", file=sys.stderr, flush=True)
+    return viewer, LiveSink(viewer, speed if speed > 0 else None)
+
+
+def serve_on(viewer: TrussViewer) -> None:
+    """After the run: serve the frames until Ctrl-C, then stop."""
+    print(
+        f"the run is over; the viewer goes on at {viewer.url} (Ctrl-C to stop)",
+        file=sys.stderr,
+        flush=True,
+    )
+    try:
+        viewer.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    finally:
+        viewer.close()
 
 
 def cmd_run(args: argparse.Namespace) -> None:
@@ -20,6 +54,10 @@ def cmd_run(args: argparse.Namespace) -> None:
 
     task = find_task(args.task)
     stop = StopRequest()
+    viewer, sinks = None, []
+    if args.view:
+        viewer, sink = live_viewer(task, args.view_port, args.view_speed, args.view_force_scale)
+        sinks.append(sink)
 
     def on_signal(number, frame) -> None:
         stop(signal.Signals(number).name)
@@ -34,13 +72,20 @@ def cmd_run(args: argparse.Namespace) -> None:
             log=args.log,
             stop=stop,
             progress=sys.stderr,
+            sinks=sinks,
         )
+    except BaseException:
+        if viewer is not None:
+            viewer.close()
+        raise
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
     print_summary(result, sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(result.summary(), default=float))
+    if viewer is not None:
+        serve_on(viewer)
     if not result.ok:
         raise SystemExit(EXIT_STOPPED if result.stopped else EXIT_FAULT)
 
@@ -55,3 +100,20 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
     p.add_argument("--log", help="write the run's log to this file")
     p.add_argument("--json", action="store_true", help="print one summary object last on stdout")
+    p.add_argument(
+        "--view", action="store_true", help="show the run live in the browser (docs/viewer.md)"
+    )
+    p.add_argument("--view-port", type=int, help="the viewer's port on 127.0.0.1 (default: free)")
+    p.add_argument(
+        "--view-speed",
+        type=float,
+        default=1.0,
+        help="with --view, hold a simulated run to this many times real time (0: as fast as "
+        "it goes; default 1)",
+    )
+    p.add_argument(
+        "--view-force-scale",
+        type=float,
+        default=FORCE_SCALE,
+        help=f"with --view, member force drawn fully red/blue [N] (default {FORCE_SCALE:g})",
+    )

@@ -1,10 +1,12 @@
-"""Frames from what a run leaves behind: an MCAP run log or a saved ``.npz`` recording.
+"""What the viewer shows: a task about to run, an MCAP run log, or a saved ``.npz`` recording.
 
-A log names its robot (nodes, members, which nodes each member joins, the
-controlled nodes) and holds every recorded column; a recording holds the
-columns only, so its truss is given (a library name or a file) unless its
-metadata names one. Objects are found by their ``box_<name>_position`` columns;
-neither source gives their sizes, so they are drawn as their names.
+A task gives the whole layout (its truss, controlled nodes and scene objects with
+their sizes). A log names its robot (nodes, members, which nodes each member
+joins, the controlled nodes) and holds every recorded column; a recording holds
+the columns only, so its truss is given (a library name or a file) unless its
+metadata names one. In a log or a recording, objects are found by their
+``box_<name>_position`` columns; neither gives their sizes, so they are drawn as
+their names.
 """
 
 from __future__ import annotations
@@ -20,6 +22,9 @@ import numpy as np
 from vtt.core.recorder import Recording
 from vtt.core.runlog import read_log
 from vtt.errors import DisplayError
+from vtt.tasks.preflight import task_truss
+from vtt.tasks.scene import task_scene, twin_params
+from vtt.tasks.spec import Task
 from vtt.truss.library import CONFIGURATIONS, configuration
 from vtt.truss.model import Truss
 from vtt.viewer.frames import BoxShape, Frame, Layout, frames_from_recording
@@ -44,6 +49,14 @@ def boxes_in(signals: Mapping[str, Any]) -> tuple[BoxShape, ...]:
     """The objects whose positions the columns hold (sizes unknown)."""
     names = [m.group(1) for key in signals if (m := _BOX_COLUMN.match(key))]
     return tuple(BoxShape(name) for name in sorted(names))
+
+
+def layout_of_task(task: Task) -> Layout:
+    """The layout of ``task``: its truss, its controlled nodes, its scene's objects."""
+    truss = task_truss(task)
+    scene = task_scene(task, truss, twin_params(task))
+    boxes = tuple(BoxShape(b.name, b.size, b.position, b.quat) for b in scene.boxes)
+    return Layout.of_truss(truss, task.controlled_nodes, boxes)
 
 
 def _start_positions(signals: Mapping[str, np.ndarray], n: int, what: str) -> np.ndarray:
