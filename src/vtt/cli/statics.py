@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
-from vtt.cli.common import add_command, load_config_or_file, vec
+from vtt.cli.common import add_command, json_text, load_config_or_file, vec
 from vtt.truss.model import Truss
 
 
@@ -30,7 +29,7 @@ def statics_dict(truss: Truss, gravity: bool = True) -> dict[str, Any]:
 def cmd_statics(args: argparse.Namespace) -> None:
     truss = load_config_or_file(args.truss)
     data = statics_dict(truss, gravity=not args.no_gravity)
-    print(json.dumps(data, indent=2) if args.json else statics_text(truss.name, data))
+    print(json_text(data) if args.json else statics_text(truss.name, data))
 
 
 def statics_text(name: str, data: dict) -> str:
