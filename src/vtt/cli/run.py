@@ -8,12 +8,16 @@ import signal
 import sys
 from typing import TYPE_CHECKING
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, finite_non_negative_float, float_in, int_in
 from vtt.colors import FORCE_SCALE
 
 if TYPE_CHECKING:
     from vtt.tasks.spec import Task
     from vtt.viewer import LiveSink, TrussViewer
+
+#: argparse types of the viewer's port and force scale [N].
+TCP_PORT = int_in(1, 65535)
+POSITIVE_FORCE = float_in(1e-3)
 
 #: Exit status of a run that ended with a fault, or was stopped from outside.
 EXIT_FAULT = 1
@@ -103,17 +107,19 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--view", action="store_true", help="show the run live in the browser (docs/viewer.md)"
     )
-    p.add_argument("--view-port", type=int, help="the viewer's port on 127.0.0.1 (default: free)")
+    p.add_argument(
+        "--view-port", type=TCP_PORT, help="the viewer's port on 127.0.0.1 (default: free)"
+    )
     p.add_argument(
         "--view-speed",
-        type=float,
+        type=finite_non_negative_float,
         default=1.0,
         help="with --view, hold a simulated run to this many times real time (0: as fast as "
         "it goes; default 1)",
     )
     p.add_argument(
         "--view-force-scale",
-        type=float,
+        type=POSITIVE_FORCE,
         default=FORCE_SCALE,
         help=f"with --view, member force drawn fully red/blue [N] (default {FORCE_SCALE:g})",
     )

@@ -9,8 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vtt.cli.common import add_command, load_config_or_file
-from vtt.cli.run import cmd_run
+from vtt.cli.common import add_command, finite_non_negative_float, load_config_or_file
+from vtt.cli.run import POSITIVE_FORCE, TCP_PORT, cmd_run
 from vtt.colors import FORCE_SCALE
 from vtt.errors import VttError
 
@@ -62,10 +62,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "source", help="library task or task file (run live), run log (.mcap) or recording (.npz)"
     )
-    p.add_argument("--port", type=int, help="port on 127.0.0.1 to serve on (default: a free one)")
+    p.add_argument(
+        "--port", type=TCP_PORT, help="port on 127.0.0.1 to serve on (default: a free one)"
+    )
     p.add_argument(
         "--force-scale",
-        type=float,
+        type=POSITIVE_FORCE,
         default=FORCE_SCALE,
         help=f"member force drawn fully red/blue [N] (default {FORCE_SCALE:g})",
     )
@@ -74,11 +76,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     recorded.add_argument("--nodes", help="its controlled nodes, comma-separated (for targets)")
     task = p.add_argument_group("a task (run live, as vtt run TASK --view)")
     task.add_argument("--backend", default="sim", choices=("sim", "emulator"), help="default sim")
-    task.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
+    task.add_argument(
+        "--duration", type=finite_non_negative_float, help="run this long [s] instead of the task's"
+    )
     task.add_argument("--log", help="write the run's log to this file")
     task.add_argument(
         "--speed",
-        type=float,
+        type=finite_non_negative_float,
         default=1.0,
         help="times real time (0: as fast as it goes; default 1)",
     )
