@@ -15,6 +15,9 @@ if TYPE_CHECKING:
     from vtt.tasks.spec import Task
     from vtt.viewer import LiveSink, TrussViewer
 
+#: Longest run `--duration` takes [s]: a day of robot time.
+MAX_DURATION = 86400.0
+
 #: argparse types of the viewer's port and force scale [N].
 TCP_PORT = int_in(1, 65535)
 POSITIVE_FORCE = float_in(1e-3)
@@ -101,7 +104,11 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--backend", default="sim", help="sim (default), emulator, or a robot file (ROBOT.yaml)"
     )
     p.add_argument("--port", help="serial port of the master (with a robot file)")
-    p.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
+    p.add_argument(
+        "--duration",
+        type=float_in(0.02, MAX_DURATION),
+        help="run this long [s] instead of the task's (at least one 0.02 s control period)",
+    )
     p.add_argument("--log", help="write the run's log to this file")
     p.add_argument("--json", action="store_true", help="print one summary object last on stdout")
     p.add_argument(

@@ -9,8 +9,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from vtt.cli.common import add_command, finite_non_negative_float, load_config_or_file
-from vtt.cli.run import POSITIVE_FORCE, TCP_PORT, cmd_run
+from vtt.cli.common import add_command, finite_non_negative_float, float_in, load_config_or_file
+from vtt.cli.run import MAX_DURATION, POSITIVE_FORCE, TCP_PORT, cmd_run
 from vtt.colors import FORCE_SCALE
 from vtt.errors import VttError
 
@@ -77,7 +77,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     task = p.add_argument_group("a task (run live, as vtt run TASK --view)")
     task.add_argument("--backend", default="sim", choices=("sim", "emulator"), help="default sim")
     task.add_argument(
-        "--duration", type=finite_non_negative_float, help="run this long [s] instead of the task's"
+        "--duration",
+        type=float_in(0.02, MAX_DURATION),
+        help="run this long [s] instead of the task's (at least one 0.02 s control period)",
     )
     task.add_argument("--log", help="write the run's log to this file")
     task.add_argument(
