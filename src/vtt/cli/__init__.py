@@ -26,6 +26,7 @@ from vtt.cli import (
     plot,
     report,
     reproduce,
+    robot,
     run,
     sim,
     statics,
@@ -38,8 +39,8 @@ from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
 COMMANDS = (
-    info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, tasks, run,
-    view, plot, video,
+    info, statics, fk, sim, firmware, robot, reproduce, report, calibrate, demo, log, export,
+    tasks, run, view, plot, video,
 )  # fmt: skip
 
 
