@@ -51,6 +51,7 @@ RESTRICTED = {
     "serial": ("vtt.backends.bridge",),
     "cyclonedds": ("vtt.ros",),
     "matplotlib": ("vtt.experiments.plots",),
+    "distributed": ("vtt.experiments.executor",),
 }
 
 #: What module-logic code may import from outside itself (MicroPython has these).

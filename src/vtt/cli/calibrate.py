@@ -1,18 +1,22 @@
-"""``vtt calibrate``: fit the simulator's unknown parameters to experiments 1-2."""
+"""``vtt calibrate``: fit the simulator's unknown parameters to experiments 1-2, or to a
+lab's own bench logs."""
 
 from __future__ import annotations
 
 import argparse
 import json
 
-from vtt.cli.common import add_command
+from vtt.cli.common import add_command, positive_int
 
 
 def cmd_calibrate(args: argparse.Namespace) -> None:
     from vtt.experiments import calibrate
 
-    record = calibrate(args.out, args.quick)
-    print(json.dumps(record, indent=2))
+    record = calibrate(
+        args.out, args.quick, args.jobs, logs=args.logs or (), scheduler=args.scheduler
+    )
+    print(json.dumps({k: v for k, v in record.items() if k != "search"}, indent=2))
+    print(f"calibration: {args.out}")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -20,11 +24,30 @@ def register(sub: argparse._SubParsersAction) -> None:
         sub,
         "calibrate",
         cmd_calibrate,
-        "Fit the simulator's unknown parameters to experiments 1-2.",
+        "Fit the simulator's unknown parameters to experiments 1-2 (or to your bench logs).",
     )
     p.add_argument(
         "--out",
-        default=None,
-        help="where to write the record (default: the file the experiments read)",
+        required=True,
+        metavar="PATH",
+        help="where to write the calibration record (required: the shipped calibration is "
+        "replaced only when you name it)",
     )
-    p.add_argument("--quick", action="store_true", help="a smoke test; writes nothing by default")
+    p.add_argument(
+        "--from",
+        dest="logs",
+        nargs="+",
+        metavar="LOG",
+        help="fit to these bench ramp run logs (.mcap) of your robot instead of the paper",
+    )
+    p.add_argument("--quick", action="store_true", help="a smoke test: fewer trials and values")
+    p.add_argument(
+        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the trials on this Dask scheduler (e.g. tcp://host:8786) instead of local "
+        "processes",
+    )

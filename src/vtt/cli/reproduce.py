@@ -23,6 +23,7 @@ def cmd_reproduce(args: argparse.Namespace) -> None:
         command=" ".join(["vtt", *sys.argv[1:]]),
         backend=args.backend,
         force=args.force,
+        scheduler=args.scheduler,
         **options,
     )
     print(f"report: {Path(args.out) / 'report.md'}")
@@ -46,6 +47,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the trials on this Dask scheduler (e.g. tcp://host:8786) instead of local "
+        "processes; --out must be on a file system its workers share",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="base seed of every trial")
     p.add_argument(

@@ -6,6 +6,7 @@ physical parameters once (``vtt calibrate``). See :mod:`vtt.experiments.common`;
 :mod:`vtt.experiments.backends` is the one place an experiment gets a backend from.
 """
 
+from vtt.experiments.calibration import calibrate
 from vtt.experiments.common import (
     EXPERIMENTS,
     Experiment,
@@ -19,14 +20,6 @@ from vtt.experiments.common import (
 )
 from vtt.experiments.errors import ExperimentError
 from vtt.experiments.running import report, reproduce
-
-
-def calibrate(out_path=None, quick: bool = False) -> dict:
-    """Fit the simulator's unknown parameters (see :mod:`vtt.experiments.calibration`)."""
-    from vtt.experiments.calibration import calibrate as _calibrate
-
-    return _calibrate(out_path, quick)
-
 
 __all__ = [
     "EXPERIMENTS",

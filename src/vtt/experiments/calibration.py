@@ -40,29 +40,44 @@ trials are seeded (seed 0), so the objective is deterministic. Node-force
 trials use the 10 N and 30 N targets only (``--quick``: fewer trials and grid
 values), to stay within about two minutes on two cores.
 
-The result goes to ``calibration.json`` beside this module (fitted values,
-objective at the prior and at the fit, each term, the search log, the date and
-:data:`PROCEDURE`); :func:`vtt.experiments.common.calibrated_params` reads it
-for every experiment.
+**A lab's own bench** (``vtt calibrate --from LOG...``): instead of the paper's
+claims, the objective is the bench ramps the lab recorded on its robot (MCAP run
+logs, read with :func:`vtt.core.runlog.read_log`): each log's ramp is run on the
+twin at the candidate values, and its term is the RMS difference of the twin's
+tared bench force from the logged one over the log's time span, over the ramp's
+target (:func:`log_term`, mean over the logs), plus the prior tie-breaker (term 6).
+
+Every batch of trials runs on one executor (:mod:`vtt.experiments.executor`):
+local processes, or a Dask cluster with ``--scheduler``.
+
+The result goes to the path the user names (``--out``: never the shipped
+``calibration.json`` unless it is named): fitted values, objective at the prior
+and at the fit, each term, the search log, the date, the data and
+:data:`PROCEDURE`. :func:`vtt.experiments.common.calibrated_params` reads the
+shipped file for every experiment.
 """
 
 from __future__ import annotations
 
 import datetime
 import json
-import multiprocessing
 import os
 import sys
 import time
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from vtt.core.runlog import read_log
+from vtt.errors import VttError
 from vtt.experiments import actuator, node_force
-from vtt.experiments.common import CALIBRATION_FILE, params_with, scene_options
+from vtt.experiments.common import params_with, scene_options
+from vtt.experiments.errors import ExperimentError
+from vtt.experiments.executor import open_executor, run_each
 from vtt.sim.backend import SimParams
 
 #: Version of this procedure (objective and grid), recorded with the result.
@@ -104,10 +119,70 @@ def prior(sim: SimParams | None = None) -> dict[str, float]:
     }
 
 
-def _trial(task: tuple) -> dict[str, Any]:
-    """One calibration trial (a process-pool task): its metrics."""
+@dataclass(frozen=True)
+class BenchLog:
+    """A bench ramp a lab recorded on its robot (a run log of experiment 1's bench).
+
+    Attributes:
+        path: The log it was read from.
+        target: The ramp's target [N]; hold_time: the hold after it [s].
+        time: Tick times [s]; force: the bench cell's tared vertical force [N] per tick.
+    """
+
+    path: str
+    target: float
+    hold_time: float
+    time: np.ndarray
+    force: np.ndarray
+
+
+def read_bench_log(path: str | Path) -> BenchLog:
+    """A bench ramp from a run log: its trial spec (metadata ``spec``, experiment
+    ``spiral_zipper``) and its tared bench force (``measured_force``, or the bench
+    cell's ``load_cell_cell`` tared as experiment 1 tares it)."""
+    try:
+        recording = read_log(path).recording()
+    except (VttError, OSError, ValueError) as exc:
+        raise ExperimentError(f"--from {path}: cannot read the run log ({exc})") from exc
+    spec = recording.metadata.get("spec")
+    if not isinstance(spec, Mapping) or spec.get("experiment") != actuator.NAME:
+        raise ExperimentError(
+            f"--from {path}: not a bench ramp (its metadata 'spec' must name the experiment "
+            f"'{actuator.NAME}', with params target and hold_time)"
+        )
+    params = spec.get("params") or {}
+    try:
+        target = float(params["target"])
+        hold = float(params.get("hold_time", actuator.HOLD_TIME))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ExperimentError(f"--from {path}: spec params need a number 'target' [N]") from exc
+    if "measured_force" in recording.signals:
+        force = np.asarray(recording["measured_force"], dtype=float)
+    elif f"load_cell_{actuator.CELL}" in recording.signals:
+        force = actuator.tared(recording, np.array([0.0, 0.0, 1.0]), actuator.SETTLE_TIME)
+    else:
+        raise ExperimentError(f"--from {path}: no bench force (measured_force or load_cell_cell)")
+    return BenchLog(str(path), target, hold, np.asarray(recording["time"], dtype=float), force)
+
+
+def log_term(simulated: tuple[np.ndarray, np.ndarray], log: BenchLog) -> float:
+    """RMS of the twin's bench force less the logged one, at the log's ticks within the
+    twin's time span, over the ramp's target [-]."""
+    t, force = simulated
+    inside = (log.time >= t[0]) & (log.time <= t[-1])
+    if not inside.any():
+        return 1.0e3  # nothing to compare: worse than any real fit
+    twin = np.interp(log.time[inside], t, force)
+    return float(np.sqrt(np.mean((twin - log.force[inside]) ** 2)) / log.target)
+
+
+def _trial(task: tuple) -> Any:
+    """One calibration trial (an executor task): its metrics (for a lab's log, its term)."""
     kind, values, case = task
     sim = params_with(values)
+    if kind == "log":
+        recording, _ = actuator.run_bench(case.target, sim, seed=0, hold_time=case.hold_time)
+        return log_term((recording["time"], recording["measured_force"]), case)
     if kind == "bench":
         _, metrics = actuator.run_bench(case, sim, seed=0, hold_time=BENCH_HOLD)
     else:
@@ -149,76 +224,99 @@ def objective_terms(
     if pyr and tet and not np.mean(pyr) > np.mean(tet):
         ordering += ORDERING_PENALTY
     terms["overshoot_ordering"] = ordering
-    terms["prior"] = PRIOR_WEIGHT * float(sum(
+    terms["prior"] = prior_term(values, prior_values)
+    return terms
+
+
+def prior_term(values: Mapping[str, float], prior_values: Mapping[str, float]) -> float:
+    """Term 6: the tie-breaker towards the documented estimates."""
+    return PRIOR_WEIGHT * float(sum(
         ((values[k] - prior_values[k]) / prior_values[k]) ** 2 for k in values
     ))  # fmt: skip
-    return terms
 
 
 def evaluate(
     points: Sequence[dict[str, float]],
     prior_values: Mapping[str, float],
     quick: bool,
-    jobs: int,
+    executor: Executor,
+    logs: Sequence[BenchLog] = (),
 ) -> list[dict[str, Any]]:
-    """Objective and terms at each of ``points`` (every trial of every point in parallel)."""
+    """Objective and terms at each of ``points``, every trial of every point on
+    ``executor``: the paper's claims (terms 1-6), or with ``logs``, the lab's bench logs."""
     bench_targets = QUICK_BENCH_TARGETS if quick else BENCH_TARGETS
     node_cases = QUICK_NODE_CASES if quick else NODE_CASES
     tasks: list[tuple[str, dict[str, float], Any]] = []
     for values in points:
+        if logs:
+            tasks += [("log", values, log) for log in logs]
+            continue
         tasks += [("bench", values, t) for t in bench_targets]
         tasks += [("node", values, c) for c in node_cases]
-    if jobs > 1:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=jobs, mp_context=context) as pool:
-            metrics = list(pool.map(_trial, tasks))
-    else:
-        metrics = [_trial(t) for t in tasks]
+    metrics = run_each(_trial, tasks, executor)
     out, k = [], 0
     for values in points:
-        bench = {t: metrics[k + i] for i, t in enumerate(bench_targets)}
-        k += len(bench_targets)
-        node = {c: metrics[k + i] for i, c in enumerate(node_cases)}
-        k += len(node_cases)
-        terms = objective_terms(bench, node, values, prior_values)
+        if logs:
+            terms = {"bench_logs": float(np.mean(metrics[k : k + len(logs)])),
+                     "prior": prior_term(values, prior_values)}  # fmt: skip
+            k += len(logs)
+        else:
+            bench = {t: metrics[k + i] for i, t in enumerate(bench_targets)}
+            k += len(bench_targets)
+            node = {c: metrics[k + i] for i, c in enumerate(node_cases)}
+            k += len(node_cases)
+            terms = objective_terms(bench, node, values, prior_values)
         out.append({"values": dict(values), "objective": float(sum(terms.values())),
                     "terms": terms})  # fmt: skip
     return out
 
 
 def calibrate(
-    out_path: str | Path | None = None, quick: bool = False, jobs: int | None = None
+    out_path: str | Path,
+    quick: bool = False,
+    jobs: int | None = None,
+    logs: Sequence[str | Path] = (),
+    scheduler: str | None = None,
+    grid: Mapping[str, Sequence[float]] | None = None,
 ) -> dict[str, Any]:
-    """Run the module docstring's procedure; write and return the calibration record.
+    """Run the module docstring's procedure; write the calibration record to ``out_path``
+    and return it.
 
     Args:
-        out_path: Where to write it (default: ``calibration.json`` beside this module,
-            the file every experiment reads; with ``quick``, nowhere).
+        out_path: Where to write it (the experiments read the shipped
+            ``calibration.json``; replacing it is a deliberate ``--out`` of that path).
         quick: Fewer trials and grid values (a smoke test, not a calibration to commit).
-        jobs: Worker processes (default: the number of CPUs).
+        jobs: Local worker processes (default: the number of CPUs).
+        logs: A lab's bench run logs to fit to instead of the paper's claims.
+        scheduler: Address of a Dask scheduler to run the trials on.
+        grid: Values searched per parameter (default :data:`GRID`, or :data:`QUICK_GRID`).
     """
     jobs = (os.cpu_count() or 1) if jobs is None else int(jobs)
-    grid = QUICK_GRID if quick else GRID
+    if grid is None:
+        grid = QUICK_GRID if quick else GRID
+    bench_logs = [read_bench_log(p) for p in logs]
     start_values = prior()
     prior_values = dict(start_values)
     t0 = time.perf_counter()
-    current = evaluate([start_values], prior_values, quick, jobs)[0]
-    at_prior = current
-    log = [current]
-    for name, candidates in grid.items():
-        points = [{**current["values"], name: v} for v in candidates
-                  if v != current["values"][name]]  # fmt: skip
-        scored = evaluate(points, prior_values, quick, jobs)
-        log += scored
-        best = min([current, *scored], key=lambda r: r["objective"])
-        current = best
-        print(f"calibrate: {name} = {best['values'][name]:g} (objective "
-              f"{best['objective']:.4f}, {time.perf_counter() - t0:.0f} s)",
-              file=sys.stderr, flush=True)  # fmt: skip
+    with open_executor(jobs, scheduler) as executor:
+        current = evaluate([start_values], prior_values, quick, executor, bench_logs)[0]
+        at_prior = current
+        search = [current]
+        for name, candidates in grid.items():
+            points = [{**current["values"], name: v} for v in candidates
+                      if v != current["values"][name]]  # fmt: skip
+            scored = evaluate(points, prior_values, quick, executor, bench_logs)
+            search += scored
+            best = min([current, *scored], key=lambda r: r["objective"])
+            current = best
+            print(f"calibrate: {name} = {best['values'][name]:g} (objective "
+                  f"{best['objective']:.4f}, {time.perf_counter() - t0:.0f} s)",
+                  file=sys.stderr, flush=True)  # fmt: skip
     record = {
         "procedure": PROCEDURE,
         "date": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
         "quick": quick,
+        "data": [b.path for b in bench_logs] or "paper: experiments 1-2",
         "fitted": current["values"],
         "prior": prior_values,
         # A fit that moved off its prior to the edge of its grid would have gone further.
@@ -233,17 +331,9 @@ def calibrate(
         "objective_at_prior": at_prior["objective"],
         "terms_at_prior": at_prior["terms"],
         "wall_time": time.perf_counter() - t0,
-        "search": log,
+        "search": search,
     }
-    if out_path is None and quick:
-        return record  # a quick search never replaces the committed calibration
-    path = Path(out_path) if out_path is not None else CALIBRATION_FILE
+    path = Path(out_path)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record, indent=1) + "\n")
     return record
-
-
-if __name__ == "__main__":
-    quick = "--quick" in sys.argv[1:]
-    print(json.dumps({k: v for k, v in calibrate(quick=quick).items() if k != "search"},
-                     indent=1))  # fmt: skip

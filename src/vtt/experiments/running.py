@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import datetime
 import json
-import multiprocessing
 import os
 import shutil
 import subprocess
@@ -13,8 +12,8 @@ import sys
 import time
 import traceback
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +36,7 @@ from vtt.experiments.common import (
     params_to_json,
 )
 from vtt.experiments.errors import ExperimentError
+from vtt.experiments.executor import open_executor, run_each
 from vtt.experiments.report import write_report
 from vtt.files import load_file
 from vtt.sim.backend import SimParams
@@ -101,35 +101,31 @@ def run_trials(
     jobs: int = 1,
     progress=None,
     make_backend: BackendFactory = SIM,
+    scheduler: str | None = None,
 ) -> list[TrialResult]:
-    """Run ``specs`` over ``jobs`` processes on backends from ``make_backend``; results
-    in the order of ``specs``."""
+    """Run ``specs`` on backends from ``make_backend``, over ``jobs`` local processes or
+    on the Dask cluster at ``scheduler`` (:mod:`vtt.experiments.executor`); results in
+    the order of ``specs``."""
     out_dir = Path(out_dir)
-    results: list[TrialResult | None] = [None] * len(specs)
-    if jobs <= 1 or len(specs) <= 1:
-        for i, spec in enumerate(specs):
-            results[i] = run_one(spec, sim, out_dir, make_backend)
-            if progress:
-                progress.update(results[i])
-        return [r for r in results if r is not None]
-    # Spawn: the same behaviour on every platform, and no forked MuJoCo state.
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(specs)), mp_context=context) as pool:
-        # Longest first, so that the short trials fill the tail instead of one worker
-        # finishing a long trial alone.
-        order = sorted(range(len(specs)), key=lambda i: -expected_seconds(specs[i]))
-        futures = {pool.submit(run_one, specs[i], sim, out_dir, make_backend): i for i in order}
-        for future in as_completed(futures):
-            i = futures[future]
-            try:
-                results[i] = future.result()
-            except Exception as exc:  # noqa: BLE001 - the worker itself died
-                results[i] = TrialResult(
-                    specs[i], {}, None, failure=f"worker failed: {type(exc).__name__}: {exc}"
-                )
-            if progress:
-                progress.update(results[i])
-    return [r for r in results if r is not None]
+    trial = partial(run_one, sim=sim, out_dir=out_dir, make_backend=make_backend)
+
+    def worker_failed(i: int, exc: BaseException) -> TrialResult:
+        return TrialResult(
+            specs[i], {}, None, failure=f"worker failed: {type(exc).__name__}: {exc}"
+        )
+
+    # Longest first, so that the short trials fill the tail instead of one worker
+    # finishing a long trial alone.
+    order = sorted(range(len(specs)), key=lambda i: -expected_seconds(specs[i]))
+    with open_executor(min(jobs, len(specs)), scheduler) as executor:
+        return run_each(
+            trial,
+            specs,
+            executor,
+            order=order,
+            on_result=(lambda _, r: progress.update(r)) if progress else None,
+            on_error=worker_failed,
+        )
 
 
 def git_revision() -> str | None:
@@ -159,6 +155,7 @@ def reproduce(
     command: str | None = None,
     backend: str = "sim",
     force: bool = False,
+    scheduler: str | None = None,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the results and the report.
 
@@ -175,6 +172,8 @@ def reproduce(
         backend: What runs them: ``sim`` (the digital twin) or ``emulator`` (the real
             firmware, wire protocol and bridge on the twin).
         force: Replace an earlier run in ``out_dir``.
+        scheduler: Address of a Dask scheduler to run the trials on instead of local
+            processes (:mod:`vtt.experiments.executor`).
 
     Returns:
         The summary (what ``summary.json`` holds).
@@ -212,14 +211,16 @@ def reproduce(
     sim = calibrated_params()
     started = datetime.datetime.now(datetime.UTC)
     t0 = time.perf_counter()
+    where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
     print(
-        f"vtt reproduce: {len(specs)} trials of {', '.join(names)} on {jobs} process(es)",
+        f"vtt reproduce: {len(specs)} trials of {', '.join(names)} on {where}",
         file=sys.stderr,
     )
-    results = run_trials(specs, sim, out_dir, jobs, Progress(specs), make_backend)
+    results = run_trials(specs, sim, out_dir, jobs, Progress(specs), make_backend, scheduler)
     meta = {
         "format": RESULTS_FORMAT,
-        "command": command or _default_command(quick, controllers, jobs, seed, out_dir, backend),
+        "command": command
+        or _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler),
         "backend": backend,
         "seed": seed,
         "quick": quick,
@@ -271,7 +272,7 @@ def _calibration_brief() -> dict[str, Any] | None:
     return None if record is None else {k: v for k, v in record.items() if k != "search"}
 
 
-def _default_command(quick, controllers, jobs, seed, out_dir, backend) -> str:
+def _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler) -> str:
     parts = ["vtt reproduce", f"--out {out_dir}"]
     if quick:
         parts.append("--quick")
@@ -282,6 +283,8 @@ def _default_command(quick, controllers, jobs, seed, out_dir, backend) -> str:
         parts.append(f"--seed {seed}")
     if backend != "sim":
         parts.append(f"--backend {backend}")
+    if scheduler:
+        parts.append(f"--scheduler {scheduler}")
     return " ".join(parts)
 
 
