@@ -12,19 +12,19 @@ from vtt.experiments.backends import BACKENDS
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
     from vtt.experiments import reproduce
+    from vtt.experiments.common import DEFAULT_CONTROLLERS
 
-    controllers = tuple(args.controller) if args.controller else None
-    options = {} if controllers is None else {"controllers": controllers}
     reproduce(
         out_dir=args.out,
         quick=args.quick,
+        controllers=tuple(args.controller) if args.controller else DEFAULT_CONTROLLERS,
         jobs=args.jobs,
         seed=args.seed,
         command=" ".join(["vtt", *sys.argv[1:]]),
         backend=args.backend,
         force=args.force,
         scheduler=args.scheduler,
-        **options,
+        seeds=args.seeds,
     )
     print(f"report: {Path(args.out) / 'report.md'}")
 
@@ -56,6 +56,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "processes; --out must be on a file system its workers share",
     )
     p.add_argument("--seed", type=non_negative_int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="run every trial at N base seeds (--seed, --seed + 1, ...); the report's "
+        "agreements are then the median and range over them (default 1)",
+    )
     p.add_argument(
         "--force", action="store_true", help="replace an earlier run in --out (its files only)"
     )

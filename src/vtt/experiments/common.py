@@ -182,18 +182,27 @@ class Agreement(JsonRecord):
         paper: The paper's value (a number, or text such as "yes").
         ours: Ours, in the same terms.
         agrees: Whether ours bears the paper out; None when not measured.
+        by_construction: Why ours holds whatever the physics (a value chosen from the
+            paper's tables, a planned schedule): such an agreement predicts nothing; ""
+            for a prediction.
     """
 
     claim: str
     paper: Any
     ours: Any
     agrees: bool | None
+    by_construction: str = ""
 
     @property
     def verdict(self) -> str:
         if self.agrees is None:
             return "not measured"
-        return "agrees" if self.agrees else "**disagrees**"
+        verdict = "agrees" if self.agrees else "**disagrees**"
+        return (
+            f"{verdict}, by construction ({self.by_construction})"
+            if self.by_construction
+            else verdict
+        )
 
 
 @dataclass(frozen=True)
@@ -429,6 +438,12 @@ def summary_agreement(summary: Mapping[str, Any]) -> AgreementSection:
     """An experiment's ``agreement`` hook from the rows its summary keeps under
     ``"agreement"`` ({claim, paper, ours, agrees} each)."""
     return AgreementSection(tuple(Agreement(**row) for row in summary.get("agreement", [])))
+
+
+def base_seed(spec: TrialSpec) -> int:
+    """The ``vtt reproduce --seed`` a trial ran under (its seed is ``SEED_STRIDE`` times
+    that, plus the experiment's own)."""
+    return spec.seed // SEED_STRIDE
 
 
 def trial_metadata(spec: TrialSpec, sim: SimParams) -> dict[str, Any]:

@@ -59,7 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from vtt.control.config import CONTROL_PERIOD, ControllerConfig
+from vtt.control.config import CONTROL_PERIOD, K_POS, ControllerConfig
 from vtt.control.grasp import GraspReference, grasp_axis, grasp_force, grasp_width
 from vtt.control.reference import Reference
 from vtt.control.sequences import PAPER_FORCE_RAMP_RATE
@@ -90,6 +90,7 @@ from vtt.experiments.markdown import fmt, ratio, section, table, verdict
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import NODE_RADIUS, WOODEN_CUBE_MASS, WOODEN_CUBE_SIZE, Box, Scene, wooden_cube
 from vtt.truss.library import GRASP_NODES, configuration
+from vtt.truss.parameters import GRAVITY
 from vttmod.modes import STATUS_FAULTS, status_names
 
 NAME = "manipulation"
@@ -646,6 +647,13 @@ def comparison_notes(summary: dict) -> list[str]:
     return [legend, "", line, ""]
 
 
+#: The grasped cube's static sag under the eq. (6) stiffness [m]: m g / (2 k_pos), two
+#: grasp nodes each giving k_pos.
+STATIC_SAG = WOODEN_CUBE_MASS * GRAVITY / (2.0 * K_POS)
+#: Why the circles' "z lags" holds whatever the dynamics: the sag alone exceeds x and y.
+Z_BY_CONSTRUCTION = f"k_pos chosen from Tables 1-2; static sag {1e3 * STATIC_SAG:.1f} mm"
+
+
 def agreement(summary: dict) -> AgreementSection:
     """The effects the paper reports on Tables 1-2 and each RMSE cell of controller
     ``paper`` against the paper's, within a factor of 2 or 3."""
@@ -679,6 +687,7 @@ def agreement(summary: dict) -> AgreementSection:
         rows.append(Agreement(
             f"z lags on the {traj.replace('_', ' ')}: rmse_z over the larger of rmse_x, rmse_y",
             ref["rmse_z"] / max(ref["rmse_x"], ref["rmse_y"]), z / max(x, y), z > max(x, y),
+            Z_BY_CONSTRUCTION,
         ))  # fmt: skip
     cells = {"within 2x": 0, "within 3x": 0, "outside": 0, "not measured": 0}
     outside, not_run = [], []
@@ -695,6 +704,10 @@ def agreement(summary: dict) -> AgreementSection:
                 outside.append(f"{traj} {key}: ours {fmt(cell.get(key), 4)}, paper "
                                f"{fmt(ref.get(key), 4)} ({v})")  # fmt: skip
     notes = [
+        f"`k_pos` = {K_POS:g} N/m is **chosen**, not identified: it was read off Tables 1-2 "
+        "(vtt.control.config), so no cell below is a prediction of it, and the z cells "
+        f"mostly show the cube's static sag m g / (2 k_pos) = {1e3 * STATIC_SAG:.1f} mm.",
+        "",
         f"Tables 1-2, controller `paper`: of {sum(cells.values())} RMSE cells, "
         f"{cells['within 2x']} within a factor of 2 of the paper's, {cells['within 3x']} "
         f"within 3, {cells['outside']} outside, {cells['not measured']} not measured"

@@ -608,6 +608,10 @@ def comparison_notes(summary: dict) -> list[str]:
     return ["Octahedron (experiment 4): transfer success and the sequence's time.", ""]
 
 
+#: Why the sequence's time agrees whatever the physics.
+DURATION_BY_CONSTRUCTION = "the time is the planned sequence's, not a measurement"
+
+
 def agreement(summary: dict) -> AgreementSection:
     """The transfer succeeded in the paper (both boxes stacked), in about 4 min 50 s."""
     cell = summary.get("paper")
@@ -621,5 +625,6 @@ def agreement(summary: dict) -> AgreementSection:
         rows.append(Agreement(claim, cell["paper_duration_s"], cell["duration_s"], None))
     elif r is not None:
         rows.append(Agreement(f"time taken [s] ({verdict(r)})", cell["paper_duration_s"],
-                              cell["duration_s"], verdict(r).startswith("within")))  # fmt: skip
+                              cell["duration_s"], verdict(r).startswith("within"),
+                              DURATION_BY_CONSTRUCTION))  # fmt: skip
     return AgreementSection(tuple(rows))

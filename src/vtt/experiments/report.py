@@ -10,11 +10,14 @@ not, generated from the numbers.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from vtt.experiments.common import EXPERIMENTS, experiment_module
+import numpy as np
+
+from vtt.experiments.common import EXPERIMENTS, Agreement, experiment_module, plain
 from vtt.experiments.markdown import fmt, table
 
 
@@ -25,7 +28,9 @@ def provenance_section(meta: Mapping[str, Any]) -> list[str]:
         "## How this report was produced",
         "",
         f"- Command: `{meta.get('command', '?')}`",
-        f"- Seed: {meta.get('seed')}; quick: {'yes' if meta.get('quick') else 'no'}; "
+        f"- Seed: {meta.get('seed')}"
+        + _more_seeds(meta)
+        + "; quick: {'yes' if meta.get('quick') else 'no'}; "
         f"processes: {meta.get('jobs')}",
         f"- Date: {meta.get('date', '?')}; git revision: {meta.get('git_revision') or 'unknown'}",
         f"- Controllers: {', '.join(meta.get('controllers', []))}",
@@ -37,6 +42,11 @@ def provenance_section(meta: Mapping[str, Any]) -> list[str]:
     for name, why in (meta.get("skipped") or {}).items():
         lines.append(f"- **Experiment `{name}` was not run**: {why}")
     return lines + [""]
+
+
+def _more_seeds(meta: Mapping[str, Any]) -> str:
+    seeds = meta.get("seeds") or 1
+    return "" if seeds == 1 else f" to {int(meta.get('seed') or 0) + seeds - 1} ({seeds} seeds)"
 
 
 def failures_section(results: Sequence[Any]) -> list[str]:
@@ -141,22 +151,118 @@ def comparison_section(meta: Mapping[str, Any], summary: Mapping[str, Any]) -> l
     return lines + notes
 
 
-def agreement_section(summary: Mapping[str, Any]) -> list[str]:
+#: The key of summary.json that holds the agreements over seeds (``vtt reproduce --seeds``).
+SPREAD_KEY = "over_seeds"
+
+
+def _agreements(summary: Mapping[str, Any]) -> list[tuple[str, Agreement]]:
+    """(experiment, row) of every experiment's ``agreement`` hook, in registry order."""
+    return [
+        (name, row)
+        for name in EXPERIMENTS
+        if name in summary
+        for row in experiment_module(name).agreement(summary[name]).rows
+    ]
+
+
+def _number(value: Any) -> float | None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool)
+    return float(value) if ok and math.isfinite(value) else None
+
+
+def seed_spread(per_seed: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Each agreement row over the seeds' summaries: ours as median and range (numbers)
+    or the values seen, and at how many seeds it agrees. Rows are matched by position
+    within their experiment; an experiment whose rows differ in number between seeds is
+    listed under ``unmatched``."""
+    tables = [_agreements(s) for s in per_seed]
+    rows, unmatched = [], []
+    for name in EXPERIMENTS:
+        runs = [[a for n, a in t if n == name] for t in tables]
+        if not runs[0] and not any(runs):
+            continue
+        if len({len(r) for r in runs}) != 1:
+            unmatched.append(name)
+            continue
+        for column in zip(*runs, strict=True):
+            numbers = [v for v in (_number(a.ours) for a in column) if v is not None]
+            rows.append({
+                "experiment": name,
+                "claim": column[0].claim,
+                "paper": column[0].paper,
+                "ours_median": float(np.median(numbers)) if numbers else None,
+                "ours_min": min(numbers) if numbers else None,
+                "ours_max": max(numbers) if numbers else None,
+                "ours_values": [plain(a.ours) for a in column],
+                "agrees_at": sum(1 for a in column if a.agrees),
+                "measured_at": sum(1 for a in column if a.agrees is not None),
+                "by_construction": column[0].by_construction,
+            })  # fmt: skip
+    return {"seeds": len(per_seed), "rows": rows, "unmatched": unmatched}
+
+
+def spread_verdict(row: Mapping[str, Any], seeds: int) -> str:
+    """Agrees only when it agrees at every seed it was measured at."""
+    k, m = row["agrees_at"], row["measured_at"]
+    if m == 0:
+        verdict = "not measured"
+    elif k == m:
+        verdict = f"agrees at {k}/{m} seeds"
+    elif k == 0:
+        verdict = f"**disagrees** at {m}/{m} seeds"
+    else:
+        verdict = f"**agrees at only {k}/{m} seeds**"
+    if m and m < seeds:
+        verdict += f" ({seeds - m} not measured)"
+    why = row.get("by_construction")
+    return f"{verdict}, by construction ({why})" if why else verdict
+
+
+def agreement_section(
+    summary: Mapping[str, Any], spread: Mapping[str, Any] | None = None
+) -> list[str]:
     """Each of the paper's numbers or claims next to ours, with the verdict, from each
-    experiment's ``agreement`` hook."""
+    experiment's ``agreement`` hook: over the seeds when ``spread`` is given
+    (:func:`seed_spread`), else from the one seed run."""
     rows: list[list[Any]] = []
     notes: list[str] = []
     for name in (n for n in EXPERIMENTS if n in summary):
-        found = experiment_module(name).agreement(summary[name])
-        rows += [[name, a.claim, fmt(a.paper, 3), fmt(a.ours, 3), a.verdict] for a in found.rows]
-        notes += found.notes
+        notes += experiment_module(name).agreement(summary[name]).notes
     lines = [
         "## Where the simulation agrees with the paper and where it does not",
         "",
         "Generated from the numbers above: each of the paper's reported values or claims beside "
-        "ours. Numbers agree within a factor of 2 (aim: 2-3); claims agree when they hold.",
+        "ours. Numbers agree within a factor of 2 (aim: 2-3); claims agree when they hold. An "
+        "agreement marked *by construction* holds whatever the physics and predicts nothing.",
         "",
     ]
+    if spread is not None:
+        seeds = int(spread["seeds"])
+        lines += [
+            f"Over {seeds} seeds: ours is the median [smallest, largest]; a claim agrees only "
+            "when it holds at every seed. The notes below the table and the tables above are "
+            "the first seed's.",
+            "",
+        ]
+        for row in spread["rows"]:
+            ours = (
+                f"{fmt(row['ours_median'], 3)} [{fmt(row['ours_min'], 3)}, "
+                f"{fmt(row['ours_max'], 3)}]"
+                if row["ours_median"] is not None
+                else ", ".join(sorted({fmt(v, 3) for v in row["ours_values"]}))
+            )
+            rows.append([row["experiment"], row["claim"], fmt(row["paper"], 3), ours,
+                         spread_verdict(row, seeds)])  # fmt: skip
+        for name in spread.get("unmatched", []):
+            notes.append(f"- `{name}`: its claims differ between seeds; not compared.")
+    else:
+        lines += [
+            "**From one seed**: no spread is shown; `vtt reproduce --seeds N` gives every "
+            "verdict over N seeds.",
+            "",
+        ]
+        rows = [[name, a.claim, fmt(a.paper, 3), fmt(a.ours, 3), a.verdict]
+                for name, a in _agreements(summary)]  # fmt: skip
     if rows:
         lines += table(["experiment", "the paper's claim", "paper", "ours", "verdict"], rows)
         lines.append("")
@@ -166,9 +272,19 @@ def agreement_section(summary: Mapping[str, Any]) -> list[str]:
 
 
 def write_report(
-    out_dir: Path, meta: Mapping[str, Any], results: Sequence[Any], summary: Mapping[str, Any]
+    out_dir: Path,
+    meta: Mapping[str, Any],
+    results: Sequence[Any],
+    summary: Mapping[str, Any],
+    figure_results: Sequence[Any] | None = None,
+    spread: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write ``out_dir/report.md`` (and its figures); returns its path."""
+    """Write ``out_dir/report.md`` (and its figures); returns its path.
+
+    ``figure_results``: the trials the figures draw (default ``results``; with several
+    seeds, the first seed's, which ``summary`` summarises); ``spread``: the agreements
+    over seeds (:func:`seed_spread`)."""
+    figure_results = results if figure_results is None else figure_results
     out_dir = Path(out_dir)
     lines = [
         "# Object Manipulation of the Variable Topology Truss system: reproduction in the "
@@ -183,7 +299,7 @@ def write_report(
     for name in EXPERIMENTS:
         if name not in summary:
             continue
-        mine = [r for r in results if r.spec.experiment == name]
+        mine = [r for r in figure_results if r.spec.experiment == name]
         module = experiment_module(name)
         try:
             figures = module.figures(mine, summary[name], out_dir)
@@ -195,7 +311,7 @@ def write_report(
     lines += failures_section(results)
     lines += comparison_section(meta, summary)
     lines += parameters_section(meta)
-    lines += agreement_section(summary)
+    lines += agreement_section(summary, spread)
     path = out_dir / "report.md"
     path.write_text("\n".join(lines).rstrip() + "\n")
     return path

@@ -29,6 +29,7 @@ from vtt.experiments.common import (
     TrialResult,
     TrialSpec,
     available_experiments,
+    base_seed,
     calibrated_params,
     experiment_module,
     fitted_names,
@@ -37,7 +38,7 @@ from vtt.experiments.common import (
 )
 from vtt.experiments.errors import ExperimentError
 from vtt.experiments.executor import open_executor, run_each
-from vtt.experiments.report import write_report
+from vtt.experiments.report import SPREAD_KEY, seed_spread, write_report
 from vtt.files import load_file
 from vtt.sim.backend import SimParams
 
@@ -156,6 +157,7 @@ def reproduce(
     backend: str = "sim",
     force: bool = False,
     scheduler: str | None = None,
+    seeds: int = 1,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the results and the report.
 
@@ -174,6 +176,8 @@ def reproduce(
         force: Replace an earlier run in ``out_dir``.
         scheduler: Address of a Dask scheduler to run the trials on instead of local
             processes (:mod:`vtt.experiments.executor`).
+        seeds: Run every trial at the base seeds ``seed`` .. ``seed + seeds - 1``; the
+            report's agreements are then over the seeds (median and range).
 
     Returns:
         The summary (what ``summary.json`` holds).
@@ -185,6 +189,8 @@ def reproduce(
         raise ExperimentError(f"jobs must be >= 1, got {jobs}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ExperimentError(f"seed must be an integer >= 0, got {shorten(seed)}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise ExperimentError(f"seeds must be an integer 1-{MAX_SEEDS}, got {shorten(seeds)}")
     controllers = tuple(controllers)
     if not controllers:
         raise ExperimentError("give at least one controller")
@@ -205,9 +211,12 @@ def reproduce(
 
     _clear_out_dir(out_dir, force)  # before any trial: nothing runs to be thrown away
     specs: list[TrialSpec] = []
-    for name in names:
-        for spec in experiment_module(name).trials(quick, controllers):
-            specs.append(replace(spec, seed=SEED_STRIDE * seed + spec.seed))
+    for base in range(seed, seed + seeds):
+        for name in names:
+            for spec in experiment_module(name).trials(quick, controllers):
+                # With several seeds, each one's runs go under runs/<experiment>/seed<base>/.
+                run_name = spec.name if seeds == 1 else f"seed{base}/{spec.name}"
+                specs.append(replace(spec, name=run_name, seed=SEED_STRIDE * base + spec.seed))
     sim = calibrated_params()
     started = datetime.datetime.now(datetime.UTC)
     t0 = time.perf_counter()
@@ -220,9 +229,10 @@ def reproduce(
     meta = {
         "format": RESULTS_FORMAT,
         "command": command
-        or _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler),
+        or _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler, seeds),
         "backend": backend,
         "seed": seed,
+        "seeds": seeds,
         "quick": quick,
         "controllers": list(controllers),
         "jobs": jobs,
@@ -240,6 +250,9 @@ def reproduce(
     (out_dir / "results.json").write_text(json.dumps(data, indent=1, default=_json_default))
     return report(out_dir)
 
+
+#: Most base seeds of one run (each one runs every trial again).
+MAX_SEEDS = 100
 
 #: What a run writes into its output directory (``--force`` removes these, nothing else).
 RUN_ENTRIES = ("results.json", "summary.json", "report.md", "runs", "figures")
@@ -272,7 +285,7 @@ def _calibration_brief() -> dict[str, Any] | None:
     return None if record is None else {k: v for k, v in record.items() if k != "search"}
 
 
-def _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler) -> str:
+def _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler, seeds) -> str:
     parts = ["vtt reproduce", f"--out {out_dir}"]
     if quick:
         parts.append("--quick")
@@ -281,6 +294,8 @@ def _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler
     parts.append(f"--jobs {jobs}")
     if seed:
         parts.append(f"--seed {seed}")
+    if seeds > 1:
+        parts.append(f"--seeds {seeds}")
     if backend != "sim":
         parts.append(f"--backend {backend}")
     if scheduler:
@@ -302,6 +317,7 @@ META_TYPES: dict[str, tuple[type, ...]] = {
     "command": (str,),
     "backend": (str,),
     "seed": (int,),
+    "seeds": (int,),
     "quick": (bool,),
     "controllers": (list,),
     "jobs": (int,),
@@ -389,11 +405,19 @@ def report(out_dir: str | Path) -> dict[str, Any]:
     if missing:
         problems.append(f"{len(missing)} recording(s) missing (first: {missing[0].recording}): "
                         "their figures are left out")  # fmt: skip
-    summary = summarize(results, problems)
+    by_seed: dict[int, list[TrialResult]] = {}
+    for r in results:
+        by_seed.setdefault(base_seed(r.spec), []).append(r)
+    # The tables and figures are the first seed's; the agreements are over every seed.
+    per_seed = [summarize(by_seed[b], problems) for b in sorted(by_seed)]
+    summary = per_seed[0] if per_seed else {}
+    spread = seed_spread(per_seed) if len(per_seed) > 1 else None
+    written = summary if spread is None else {**summary, SPREAD_KEY: spread}
     (out_dir / "summary.json").write_text(
-        json.dumps(summary, indent=1, sort_keys=False, default=_json_default)
+        json.dumps(written, indent=1, sort_keys=False, default=_json_default)
     )
-    path = write_report(out_dir, meta, results, summary)
+    first = by_seed[min(by_seed)] if by_seed else []
+    path = write_report(out_dir, meta, results, summary, first, spread)
     if problems:
         lines = ["", "## Problems with the saved results", ""] + [f"- {p}" for p in problems]
         path.write_text(path.read_text() + "\n".join(lines) + "\n")
