@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from vtt.cli.common import add_command, positive_int
+from vtt.cli.common import add_command, add_executor_arguments
 
 
 def cmd_calibrate(args: argparse.Namespace) -> None:
@@ -41,13 +41,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="fit to these bench ramp run logs (.mcap) of your robot instead of the paper",
     )
     p.add_argument("--quick", action="store_true", help="a smoke test: fewer trials and values")
-    p.add_argument(
-        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
-    )
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        default=None,
-        help="run the trials on this Dask scheduler (e.g. tcp://host:8786) instead of local "
-        "processes",
-    )
+    add_executor_arguments(p)

@@ -121,3 +121,18 @@ def load_config_or_file(spec: str) -> Truss:
 def vec(v: np.ndarray) -> list[float]:
     """A vector as a JSON-ready list of floats."""
     return [float(x) for x in v]
+
+
+def add_executor_arguments(p: argparse.ArgumentParser) -> None:
+    """``--jobs`` and ``--scheduler``: where a sweep's simulations run
+    (:mod:`vtt.experiments.executor`)."""
+    p.add_argument(
+        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="run the simulations on this Dask scheduler (e.g. tcp://host:8786) instead of "
+        "local processes; the output must be on a file system its workers share",
+    )

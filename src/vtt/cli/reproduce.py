@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from vtt.cli.common import add_command, non_negative_int, positive_int
+from vtt.cli.common import add_command, add_executor_arguments, non_negative_int, positive_int
 from vtt.experiments.backends import BACKENDS
 
 
@@ -45,16 +45,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME",
         help="controller to compare (repeatable; default paper, decoupled, vtt-plus)",
     )
-    p.add_argument(
-        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
-    )
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        default=None,
-        help="run the trials on this Dask scheduler (e.g. tcp://host:8786) instead of local "
-        "processes; --out must be on a file system its workers share",
-    )
     p.add_argument("--seed", type=non_negative_int, default=0, help="base seed of every trial")
     p.add_argument(
         "--seeds",
@@ -74,3 +64,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="what runs the experiments: sim (the digital twin, default) or emulator (the "
         "real firmware, wire protocol and bridge on the twin)",
     )
+    add_executor_arguments(p)
