@@ -12,6 +12,7 @@ import pytest
 from vtt.cli import main
 from vtt.core.runlog import LogLayout, write_recording
 from vtt.experiments import actuator, calibration
+from vtt.experiments import executor as executor_module
 from vtt.experiments.common import CALIBRATION_FILE, TrialSpec, params_with, trial_metadata
 from vtt.experiments.errors import ExperimentError
 from vtt.experiments.executor import InlineExecutor, open_executor, run_each
@@ -86,7 +87,8 @@ def test_trials_on_a_dask_cluster_equal_those_on_local_processes(dask_scheduler,
         assert (tmp_path / "dask" / r.recording).is_file()
 
 
-def test_an_unreachable_scheduler_is_one_clear_error():
+def test_an_unreachable_scheduler_is_one_clear_error(monkeypatch):
+    monkeypatch.setattr(executor_module, "CONNECT_TIMEOUT", 2.0)
     with pytest.raises(ExperimentError, match="no Dask scheduler at tcp://127.0.0.1:9"):
         with open_executor(scheduler="tcp://127.0.0.1:9") as _:
             pass
