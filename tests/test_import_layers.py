@@ -54,6 +54,7 @@ RESTRICTED = {
     # numba compiles through vtt.compile; the twin's kernel binds mj_step with it
     "numba": ("vtt.compile", "vtt.sim.kernel"),
     "llvmlite": ("vtt.sim.kernel",),
+    "distributed": ("vtt.experiments.executor",),
 }
 
 #: What module-logic code may import from outside itself (MicroPython has these).

@@ -6,24 +6,25 @@ import argparse
 import sys
 from pathlib import Path
 
-from vtt.cli.common import add_command, non_negative_int, positive_int
+from vtt.cli.common import add_command, add_executor_arguments, non_negative_int, positive_int
 from vtt.experiments.backends import BACKENDS
 
 
 def cmd_reproduce(args: argparse.Namespace) -> None:
     from vtt.experiments import reproduce
+    from vtt.experiments.common import DEFAULT_CONTROLLERS
 
-    controllers = tuple(args.controller) if args.controller else None
-    options = {} if controllers is None else {"controllers": controllers}
     reproduce(
         out_dir=args.out,
         quick=args.quick,
+        controllers=tuple(args.controller) if args.controller else DEFAULT_CONTROLLERS,
         jobs=args.jobs,
         seed=args.seed,
         command=" ".join(["vtt", *sys.argv[1:]]),
         backend=args.backend,
         force=args.force,
-        **options,
+        scheduler=args.scheduler,
+        seeds=args.seeds,
     )
     print(f"report: {Path(args.out) / 'report.md'}")
 
@@ -44,10 +45,15 @@ def register(sub: argparse._SubParsersAction) -> None:
         metavar="NAME",
         help="controller to compare (repeatable; default paper, decoupled, vtt-plus)",
     )
-    p.add_argument(
-        "--jobs", type=positive_int, default=None, help="worker processes (default: CPUs)"
-    )
     p.add_argument("--seed", type=non_negative_int, default=0, help="base seed of every trial")
+    p.add_argument(
+        "--seeds",
+        type=positive_int,
+        default=1,
+        metavar="N",
+        help="run every trial at N base seeds (--seed, --seed + 1, ...); the report's "
+        "agreements are then the median and range over them (default 1)",
+    )
     p.add_argument(
         "--force", action="store_true", help="replace an earlier run in --out (its files only)"
     )
@@ -58,3 +64,4 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="what runs the experiments: sim (the digital twin, default) or emulator (the "
         "real firmware, wire protocol and bridge on the twin)",
     )
+    add_executor_arguments(p)
