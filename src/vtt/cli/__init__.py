@@ -23,14 +23,30 @@ from vtt.cli import (
     log,
     report,
     reproduce,
+    run,
     sim,
     statics,
+    tasks,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
-COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export)
+COMMANDS = (
+    info,
+    statics,
+    fk,
+    sim,
+    firmware,
+    reproduce,
+    report,
+    calibrate,
+    demo,
+    tasks,
+    run,
+    log,
+    export,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
