@@ -44,8 +44,14 @@ visualization_msgs/msg/Marker 45b13ccf791f225962bf74e746f9644518855d783a6f42ba0c
 visualization_msgs/msg/MeshFile 7710ece15a148fb7c9b546364cfb215bb06098087bd6394fe5b73a493508f8c4
 visualization_msgs/msg/UVCoordinate f27f7ed21fe360c6066944f856b801a0c0d1e94e815b6886444b42d90b196a26
 rosgraph_msgs/msg/Clock 692f7a66e93a3c83e71765d033b60349ba68023a8c689a79e48078bcb5c58564
+rmw_dds_common/msg/Gid ab6f21cfbb0a6dbb837161e1110c2051a2850ed9f9c53944d7115d9bcebedf71
+rmw_dds_common/msg/NodeEntitiesInfo 8ffef65ee2d088c63b1e8fcd31e800ba9fc8dbe0ee15ca60d1676de5218087a7
 """.splitlines()
     if line
+)
+#: A name too long for one line above.
+JAZZY_HASHES["rmw_dds_common/msg/ParticipantEntitiesInfo"] = (
+    "91a0593bacdcc50ea9bdcf849a938b128412cc1ea821245c663bcd26f83c295e"
 )
 
 
@@ -54,7 +60,16 @@ def test_type_hash_equals_the_one_rosidl_generated_for_jazzy(name: str) -> None:
     assert type_hash(name) == "RIHS01_" + JAZZY_HASHES[name]
 
 
-@pytest.mark.parametrize("name", sorted(MESSAGES))
+#: Types whose .msg ``char`` fields rosbags hashes as FIELD_TYPE_CHAR, where rosidl (and the
+#: literal hashes above) take the IDL ``uint8`` a .msg ``char`` maps to.
+ROSBAGS_CHAR_HASH = {
+    "rmw_dds_common/msg/Gid",
+    "rmw_dds_common/msg/NodeEntitiesInfo",
+    "rmw_dds_common/msg/ParticipantEntitiesInfo",
+}
+
+
+@pytest.mark.parametrize("name", sorted(set(MESSAGES) - ROSBAGS_CHAR_HASH))
 def test_type_hash_equals_the_rosbags_jazzy_typestore_hash(name: str) -> None:
     assert type_hash(name) == TYPESTORE.hash_rihs01(name)
 
@@ -160,9 +175,17 @@ def test_unknown_type_lists_the_known_ones() -> None:
 
 
 def test_unsupported_msg_syntax_is_refused() -> None:
-    for text in ("string<=5 name\n", "int32[<=3] values\n", "wstring w\n", "float64 Bad\n"):
+    for text in ("int32<=5 n\n", "int32[<=3] values\n", "wstring w\n", "float64 Bad\n"):
         with pytest.raises(MessageError):
             parse_msg("pkg/msg/T", text)
+
+
+def test_a_bounded_string_is_a_string_on_the_wire_with_its_bound_in_the_type() -> None:
+    bounded = parse_msg("pkg/msg/T", "string<=5 name\n").fields[0]
+    assert (bounded.type.base, bounded.type.string_capacity) == ("string", 5)
+    value = {"node_namespace": "/", "node_name": "vtt"}
+    data = cdr.encode("rmw_dds_common/msg/NodeEntitiesInfo", value)
+    assert data[4:] == b"\x02\x00\x00\x00/\x00\x00\x00\x04\x00\x00\x00vtt\x00" + bytes(8)
 
 
 def test_dds_type_name_follows_ros2() -> None:

@@ -56,10 +56,13 @@ class FieldType:
             ``pkg/msg/Type``.
         array: None for a single value, -1 for an unbounded sequence ``T[]``,
             N >= 1 for a fixed-size array ``T[N]``.
+        string_capacity: For a bounded ``string<=N``, N (the bound is not on the wire,
+            only in the type hash); 0 otherwise.
     """
 
     base: str
     array: int | None = None
+    string_capacity: int = 0
 
     @property
     def is_primitive(self) -> bool:
@@ -166,10 +169,20 @@ _DEFINITIONS: dict[str, str] = {
     ),
     "visualization_msgs/msg/MarkerArray": "Marker[] markers\n",
     "rosgraph_msgs/msg/Clock": "builtin_interfaces/Time clock\n",
+    # The graph announcement of a ROS 2 participant's nodes (topic ros_discovery_info).
+    "rmw_dds_common/msg/Gid": "char[16] data\n",
+    "rmw_dds_common/msg/NodeEntitiesInfo": (
+        "string<=256 node_namespace\nstring<=256 node_name\nGid[] reader_gid_seq\n"
+        "Gid[] writer_gid_seq\n"
+    ),
+    "rmw_dds_common/msg/ParticipantEntitiesInfo": (
+        "Gid gid\nNodeEntitiesInfo[] node_entities_info_seq\n"
+    ),
 }
 
 _FIELD_LINE = re.compile(
-    r"^(?P<type>[A-Za-z][\w/]*)(?P<array>\[\d*\])?\s+(?P<name>[a-z]\w*)(\s+(?P<default>\S.*))?$"
+    r"^(?P<type>[A-Za-z][\w/]*)(<=(?P<bound>\d+))?(?P<array>\[\d*\])?\s+(?P<name>[a-z]\w*)"
+    r"(\s+(?P<default>\S.*))?$"
 )
 _CONSTANT_LINE = re.compile(
     r"^(?P<type>[a-z]\w*)\s+(?P<name>[A-Z][A-Z0-9_]*)\s*=\s*(?P<value>\S.*)$"
@@ -179,9 +192,10 @@ _CONSTANT_LINE = re.compile(
 def parse_msg(name: str, text: str) -> MessageType:
     """Parse ``.msg`` ``text`` of type ``name`` (``pkg/msg/Type``).
 
-    Supports what the project's types use: primitives, ``string``, fixed arrays
-    ``T[N]``, unbounded sequences ``T[]``, nested types (``Type`` in the same package
-    or ``pkg/Type``), default values and constants. Anything else is refused.
+    Supports what the project's types use: primitives, ``string`` and bounded
+    ``string<=N``, fixed arrays ``T[N]``, unbounded sequences ``T[]``, nested types
+    (``Type`` in the same package or ``pkg/Type``), default values and constants.
+    Anything else is refused.
     """
     parts = name.split("/")
     if len(parts) != 3 or parts[1] != "msg" or not all(parts):
@@ -212,7 +226,10 @@ def parse_msg(name: str, text: str) -> MessageType:
             array = int(size) if size else -1
             if array == 0:
                 raise MessageError(f"{name} line {number}: an array needs a size >= 1")
-        fields.append(Field(match["name"], FieldType(base, array), match["default"] or ""))
+        bound = int(match["bound"]) if match["bound"] else 0
+        if match["bound"] and (base != "string" or bound < 1):
+            raise MessageError(f"{name} line {number}: only a string takes a bound >= 1")
+        fields.append(Field(match["name"], FieldType(base, array, bound), match["default"] or ""))
     if not fields:
         fields.append(Field(EMPTY_MEMBER, FieldType("uint8")))
     return MessageType(name, tuple(fields), tuple(constants), text)

@@ -38,8 +38,9 @@ FIELD_TYPE_IDS = {
     "byte": 16,
     "string": 17,
 }
-#: Id of a nested message type.
+#: Id of a nested message type, and of a bounded ``string<=N``.
 NESTED_TYPE_ID = 1
+BOUNDED_STRING_ID = 21
 #: Added to the element's id for a fixed-size array / an unbounded sequence.
 ARRAY_OFFSET = 48
 SEQUENCE_OFFSET = 144
@@ -48,6 +49,8 @@ SEQUENCE_OFFSET = 144
 def _field_description(field: Field) -> dict[str, Any]:
     ftype = field.type
     type_id = FIELD_TYPE_IDS[ftype.base] if ftype.is_primitive else NESTED_TYPE_ID
+    if ftype.string_capacity:
+        type_id = BOUNDED_STRING_ID
     capacity = 0
     if ftype.is_sequence:
         type_id += SEQUENCE_OFFSET
@@ -59,7 +62,7 @@ def _field_description(field: Field) -> dict[str, Any]:
         "type": {
             "type_id": type_id,
             "capacity": capacity,
-            "string_capacity": 0,
+            "string_capacity": ftype.string_capacity,
             "nested_type_name": "" if ftype.is_primitive else ftype.base,
         },
     }
