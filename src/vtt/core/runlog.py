@@ -147,61 +147,31 @@ class _SignalChannel:
     layout: dict[str, Any] = field(default_factory=dict)
 
 
-class RunLog:
-    """Stream a run into an MCAP log, one :meth:`tick` per control tick.
+class RobotTopics:
+    """The robot as ROS 2 topics, one :meth:`topics` call per control tick.
+
+    Builds the messages of the module docstring (member states, tf, node vectors,
+    diagnostics, markers) from a tick's recorder columns and hands each to
+    :meth:`publish`: the MCAP log writes them to its file (:class:`RunLog`), the
+    ROS 2 node to DDS. One composition of the topics for both.
 
     Args:
-        path: The ``.mcap`` file to write (replaced if it exists).
         layout: Names and shape of the robot.
-        metadata: The run's description (JSON-serialisable), written at once.
-        chunk_seconds: Longest span of data a chunk holds, the most a kill loses [s].
     """
 
-    def __init__(
-        self,
-        path: str | Path,
-        layout: LogLayout,
-        metadata: Mapping[str, Any] | None = None,
-        chunk_seconds: float = CHUNK_SECONDS,
-    ) -> None:
-        self.path = Path(path)
+    def __init__(self, layout: LogLayout) -> None:
         self.layout = layout
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream: BinaryIO = self.path.open("wb")
-        self._writer = McapWriter(self._stream, chunk_seconds=chunk_seconds)
-        self._writer.add_metadata(LAYOUT_RECORD, _json(asdict(layout)))
-        self._writer.add_metadata(RUN_RECORD, _json(metadata))
-        self._channels: dict[str, int] = {}
-        self._signals: dict[str, _SignalChannel] = {}
         self._previous: tuple[float, np.ndarray] | None = None
         self._last_markers = -math.inf
         self._last_diagnostics = -math.inf
         self._last_status: tuple[tuple[int, ...], tuple[int, ...]] | None = None
-        self.ticks = 0
-        self.closed = False
-
-    # --- writing ---------------------------------------------------------------------------
-    def _channel(self, topic: str, type_name: str) -> int:
-        if topic not in self._channels:
-            schema = self._writer.add_schema(type_name, "ros2msg", schema_text(type_name).encode())
-            self._channels[topic] = self._writer.add_channel(topic, schema, "cdr")
-        return self._channels[topic]
 
     def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
-        """Write one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
-        if not t >= 0:
-            raise LogFileError(f"{self.path}: message time must be >= 0 s, got {t}")
-        self._writer.write(
-            self._channel(topic, type_name), round(t * 1e9), cdr.encode(type_name, message)
-        )
+        """Send one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
+        raise NotImplementedError
 
-    def tick(self, row: Mapping[str, Any]) -> None:
-        """Log one control tick: ``row`` maps each recorder column to its value, with ``time``."""
-        if "time" not in row:
-            raise LogFileError(f"{self.path}: a tick needs its 'time' column")
-        t = float(row["time"])
-        for name, value in row.items():
-            self._signal(name, t, value)
+    def topics(self, t: float, row: Mapping[str, Any]) -> None:
+        """Publish the topics of one tick at time ``t`` [s]; ``row`` maps columns to values."""
         header = {"stamp": _stamp(t), "frame_id": self.layout.frame}
         if "length" in row and "force" in row:
             self._member_states(t, header, row)
@@ -224,64 +194,8 @@ class RunLog:
         ):
             self._markers(t, header, np.asarray(row["node_positions"], float), row["force"])
             self._last_markers = t
-        self.ticks += 1
 
-    def close(self, result: Mapping[str, Any] | None = None) -> None:
-        """Finish the file (summary, index, footer), with the run's ``result`` metadata."""
-        if self.closed:
-            return
-        self.closed = True
-        try:
-            if result is not None:
-                self._writer.add_metadata(RESULT_RECORD, _json(result))
-            self._writer.finish()
-        finally:
-            self._stream.close()
-
-    def __enter__(self) -> RunLog:
-        return self
-
-    def __exit__(
-        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-    # --- topics ----------------------------------------------------------------------------
-    def _signal(self, name: str, t: float, value: Any) -> None:
-        array = np.asarray(value)
-        if array.dtype.kind not in "biuf":
-            raise LogFileError(f"{self.path}: column {name!r} is not numeric ({array.dtype})")
-        if array.dtype.kind in "iu" and array.size and np.abs(array).max() >= _EXACT_INT:
-            raise LogFileError(f"{self.path}: column {name!r} holds integers beyond 2**53")
-        signal = self._signals.get(name)
-        if signal is None:
-            dims = [
-                {"label": f"axis{i}", "size": size, "stride": int(np.prod(array.shape[i:]))}
-                for i, size in enumerate(array.shape)
-            ]
-            topic = SIGNAL_PREFIX + name
-            schema = self._writer.add_schema(
-                "std_msgs/msg/Float64MultiArray",
-                "ros2msg",
-                schema_text("std_msgs/msg/Float64MultiArray").encode(),
-            )
-            metadata = {"column": name, "dtype": array.dtype.str, "shape": json.dumps(array.shape)}
-            channel = self._writer.add_channel(topic, schema, "cdr", metadata)
-            signal = _SignalChannel(
-                channel, array.dtype, array.shape, {"dim": dims, "data_offset": 0}
-            )
-            self._signals[name] = signal
-        elif array.shape != signal.shape:
-            raise LogFileError(
-                f"{self.path}: column {name!r} changed shape from {signal.shape} to {array.shape}"
-            )
-        message = {"layout": signal.layout, "data": array.astype(np.float64).ravel()}
-        self._writer.write(
-            signal.channel,
-            round(t * 1e9),
-            cdr.encode("std_msgs/msg/Float64MultiArray", message),
-        )
-
+    # --- the topics ------------------------------------------------------------------------
     def _member_states(self, t: float, header: dict[str, Any], row: Mapping[str, Any]) -> None:
         length = np.asarray(row["length"], dtype=float)
         if self._previous is not None and t > self._previous[0]:
@@ -414,6 +328,116 @@ class RunLog:
             "visualization_msgs/msg/MarkerArray",
             t,
             {"markers": [members, nodes, *labels]},
+        )
+
+
+class RunLog(RobotTopics):
+    """Stream a run into an MCAP log, one :meth:`tick` per control tick.
+
+    Args:
+        path: The ``.mcap`` file to write (replaced if it exists).
+        layout: Names and shape of the robot.
+        metadata: The run's description (JSON-serialisable), written at once.
+        chunk_seconds: Longest span of data a chunk holds, the most a kill loses [s].
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        layout: LogLayout,
+        metadata: Mapping[str, Any] | None = None,
+        chunk_seconds: float = CHUNK_SECONDS,
+    ) -> None:
+        super().__init__(layout)
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream: BinaryIO = self.path.open("wb")
+        self._writer = McapWriter(self._stream, chunk_seconds=chunk_seconds)
+        self._writer.add_metadata(LAYOUT_RECORD, _json(asdict(layout)))
+        self._writer.add_metadata(RUN_RECORD, _json(metadata))
+        self._channels: dict[str, int] = {}
+        self._signals: dict[str, _SignalChannel] = {}
+        self.ticks = 0
+        self.closed = False
+
+    # --- writing ---------------------------------------------------------------------------
+    def _channel(self, topic: str, type_name: str) -> int:
+        if topic not in self._channels:
+            schema = self._writer.add_schema(type_name, "ros2msg", schema_text(type_name).encode())
+            self._channels[topic] = self._writer.add_channel(topic, schema, "cdr")
+        return self._channels[topic]
+
+    def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
+        """Write one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
+        if not t >= 0:
+            raise LogFileError(f"{self.path}: message time must be >= 0 s, got {t}")
+        self._writer.write(
+            self._channel(topic, type_name), round(t * 1e9), cdr.encode(type_name, message)
+        )
+
+    def tick(self, row: Mapping[str, Any]) -> None:
+        """Log one control tick: ``row`` maps each recorder column to its value, with ``time``."""
+        if "time" not in row:
+            raise LogFileError(f"{self.path}: a tick needs its 'time' column")
+        t = float(row["time"])
+        for name, value in row.items():
+            self._signal(name, t, value)
+        self.topics(t, row)
+        self.ticks += 1
+
+    def close(self, result: Mapping[str, Any] | None = None) -> None:
+        """Finish the file (summary, index, footer), with the run's ``result`` metadata."""
+        if self.closed:
+            return
+        self.closed = True
+        try:
+            if result is not None:
+                self._writer.add_metadata(RESULT_RECORD, _json(result))
+            self._writer.finish()
+        finally:
+            self._stream.close()
+
+    def __enter__(self) -> RunLog:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    def _signal(self, name: str, t: float, value: Any) -> None:
+        array = np.asarray(value)
+        if array.dtype.kind not in "biuf":
+            raise LogFileError(f"{self.path}: column {name!r} is not numeric ({array.dtype})")
+        if array.dtype.kind in "iu" and array.size and np.abs(array).max() >= _EXACT_INT:
+            raise LogFileError(f"{self.path}: column {name!r} holds integers beyond 2**53")
+        signal = self._signals.get(name)
+        if signal is None:
+            dims = [
+                {"label": f"axis{i}", "size": size, "stride": int(np.prod(array.shape[i:]))}
+                for i, size in enumerate(array.shape)
+            ]
+            topic = SIGNAL_PREFIX + name
+            schema = self._writer.add_schema(
+                "std_msgs/msg/Float64MultiArray",
+                "ros2msg",
+                schema_text("std_msgs/msg/Float64MultiArray").encode(),
+            )
+            metadata = {"column": name, "dtype": array.dtype.str, "shape": json.dumps(array.shape)}
+            channel = self._writer.add_channel(topic, schema, "cdr", metadata)
+            signal = _SignalChannel(
+                channel, array.dtype, array.shape, {"dim": dims, "data_offset": 0}
+            )
+            self._signals[name] = signal
+        elif array.shape != signal.shape:
+            raise LogFileError(
+                f"{self.path}: column {name!r} changed shape from {signal.shape} to {array.shape}"
+            )
+        message = {"layout": signal.layout, "data": array.astype(np.float64).ravel()}
+        self._writer.write(
+            signal.channel,
+            round(t * 1e9),
+            cdr.encode("std_msgs/msg/Float64MultiArray", message),
         )
 
 
