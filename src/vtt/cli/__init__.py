@@ -23,6 +23,7 @@ from vtt.cli import (
     log,
     report,
     reproduce,
+    ros2,
     run,
     sim,
     statics,
@@ -44,6 +45,7 @@ COMMANDS = (
     demo,
     tasks,
     run,
+    ros2,
     log,
     export,
 )

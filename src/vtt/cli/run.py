@@ -14,11 +14,12 @@ EXIT_FAULT = 1
 EXIT_STOPPED = 130
 
 
-def cmd_run(args: argparse.Namespace) -> None:
+def cmd_run(args: argparse.Namespace, task=None, hooks=None) -> None:
+    """Run ``args.task`` (or ``task``, already loaded) with the runner's ``hooks``."""
     from vtt.tasks.library import find_task
     from vtt.tasks.session import StopRequest, print_summary, run_task
 
-    task = find_task(args.task)
+    task = task if task is not None else find_task(args.task)
     stop = StopRequest()
 
     def on_signal(number, frame) -> None:
@@ -34,6 +35,7 @@ def cmd_run(args: argparse.Namespace) -> None:
             log=args.log,
             stop=stop,
             progress=sys.stderr,
+            hooks=hooks,
         )
     finally:
         for s, handler in previous.items():

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 
@@ -51,6 +51,27 @@ class StopRequest:
 
     def __call__(self, reason: str) -> None:
         self.requested, self.reason = True, reason
+
+
+class RunHooks(Protocol):
+    """Outside inputs and outputs of a run (the ROS 2 node), called once per control tick."""
+
+    def before_tick(self, t: float) -> bool:
+        """Take the outside inputs at run time ``t`` [s]; True holds every module this tick."""
+        ...
+
+    def reference(self, t: float, reference: Any) -> Any:
+        """The controller's reference at ``t`` [s], from the task's ``reference``."""
+        ...
+
+    def after_tick(self, t: float, row: dict[str, Any]) -> None:
+        """The tick's recorded columns (``row``, as the log gets them), once written."""
+        ...
+
+
+def _last_row(recorder: _Recorder) -> dict[str, Any]:
+    ticks = len(recorder.rows["time"])
+    return {k: v[-1] for k, v in recorder.rows.items() if len(v) == ticks}
 
 
 @dataclass
@@ -136,9 +157,11 @@ def run_task(
     stop: StopRequest | None = None,
     progress: TextIO | None = None,
     on_fault: Callable[[FaultEvent], None] | None = None,
+    hooks: RunHooks | None = None,
 ) -> RunResult:
     """Run ``task`` on ``backend`` (``sim``, ``emulator`` or a robot file); see the module
-    docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes."""
+    docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes;
+    ``hooks`` (the ROS 2 node) take inputs, change the reference and see every tick."""
     truss = task_truss(task)
     preflight(task, truss)
     the_plan = plan(task, truss)
@@ -186,12 +209,15 @@ def run_task(
             except ModuleTimeout as exc:
                 tripped([e for e in [supervisor.backend_failed(t, "module_timeout", exc)] if e])
                 break
-            command = (
-                _hold_command(members)
-                if held
-                else controller.step(observation, the_plan.reference(t), period)
-            )
-            new = supervisor.check(t, observation, None if held else command)
+            holding = held or (hooks is not None and hooks.before_tick(t))
+            if holding:
+                command = _hold_command(members)
+            else:
+                reference = the_plan.reference(t)
+                if hooks is not None:
+                    reference = hooks.reference(t, reference)
+                command = controller.step(observation, reference, period)
+            new = supervisor.check(t, observation, None if holding else command)
             if new:
                 tripped(new)
                 if not held:
@@ -200,6 +226,8 @@ def run_task(
                     command = _hold_command(members)
             robot.write(command.members)
             recorder.tick(t, observation, command, robot.record())
+            if hooks is not None:
+                hooks.after_tick(t, _last_row(recorder))
             if held and supervisor.policy in ("stop", "abort"):
                 break
             now = time.perf_counter()
