@@ -9,12 +9,11 @@ from vtt.cli.common import add_command
 
 
 def cmd_export(args: argparse.Namespace) -> None:
-    from vtt.backends.runner import Recording
     from vtt.core.runlog import read_log
 
     log = read_log(args.log)
     out = Path(args.output) if args.output else Path(args.log).with_suffix(".npz")
-    path = Recording(log.layout.members, log.signals, log.metadata).save(out)
+    path = log.recording().save(out)
     ticks = len(log.signals["time"]) if "time" in log.signals else 0
     note = "" if log.complete else " (the log was cut short: its complete chunks)"
     print(f"{path}: {len(log.signals)} signals, {ticks} ticks{note}")
