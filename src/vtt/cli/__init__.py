@@ -21,6 +21,7 @@ from vtt.cli import (
     fk,
     info,
     log,
+    plot,
     report,
     reproduce,
     ros2,
@@ -28,27 +29,16 @@ from vtt.cli import (
     sim,
     statics,
     tasks,
+    video,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, Parser
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
 COMMANDS = (
-    info,
-    statics,
-    fk,
-    sim,
-    firmware,
-    reproduce,
-    report,
-    calibrate,
-    demo,
-    tasks,
-    run,
-    ros2,
-    log,
-    export,
-)
+    info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export, tasks, run,
+    ros2, plot, video,
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -22,13 +22,15 @@ from typing import Any, Protocol, TextIO
 import numpy as np
 
 from vtt.backends.factory import ScriptedTwin, make_backend
-from vtt.backends.runner import Recording, _Recorder, check_period
-from vtt.backends.supervisor import FaultEvent, Supervisor
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
+from vtt.core.recorder import Column, Recorder, Recording
+from vtt.core.runlog import LogLayout, RunLog
+from vtt.core.runner import _row, check_period, run_columns
+from vtt.core.signals import Command, Diagnostics, MemberCommand
+from vtt.core.supervisor import FaultEvent, Supervisor
 from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
-from vtt.signals import Command, MemberCommand
 from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
 from vtt.tasks.references import Plan, plan
 from vtt.tasks.scene import task_scene, twin_params
@@ -67,11 +69,6 @@ class RunHooks(Protocol):
     def after_tick(self, t: float, row: dict[str, Any]) -> None:
         """The tick's recorded columns (``row``, as the log gets them), once written."""
         ...
-
-
-def _last_row(recorder: _Recorder) -> dict[str, Any]:
-    ticks = len(recorder.rows["time"])
-    return {k: v[-1] for k, v in recorder.rows.items() if len(v) == ticks}
 
 
 @dataclass
@@ -131,8 +128,15 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-def _hold_command(members: tuple[str, ...]) -> Command:
-    return Command({m: MemberCommand.hold() for m in members}, (), True, {})
+#: The supervisor's columns, recorded on every tick beside the run's.
+SUPERVISOR_COLUMNS = (
+    Column("supervisor_held", (), "bool", "", "the supervisor holds every module"),
+    Column("supervisor_faults", (), "int64", "", "faults the supervisor saw in this tick"),
+)
+
+
+def _hold_command(members: tuple[str, ...], diagnostics: Diagnostics) -> Command:
+    return Command({m: MemberCommand.hold() for m in members}, (), True, diagnostics)
 
 
 def _controller(task: Task, the_plan: Plan, truss):
@@ -177,11 +181,30 @@ def run_task(
     faults = list(task.faults)
     members = robot.member_names
     period = CONTROL_PERIOD
-    recorder = _Recorder(members)
-    wall_start = last_progress = time.perf_counter()
+    columns = run_columns(controller, robot) + SUPERVISOR_COLUMNS
+    recorder = Recorder(columns, int(round(run_time / period)))
+    metadata = {"task": task.name, "backend": backend, "control_period": period}
+    recorder.open(columns, metadata)
+    stream = _open_log(log, truss, task, metadata)
+    template = controller.diagnostics_template()
+    wall_start = time.perf_counter()
+    last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
     start = robot.time
     t = 0.0
     held = False
+
+    def show(t: float) -> float:
+        """The progress line: simulated and wall time; returns the wall clock."""
+        now = time.perf_counter()
+        if progress is not None:
+            print(
+                f"\r{task.name} on {backend}: {t:7.2f} / {run_time:.2f} s simulated, "
+                f"{now - wall_start:6.1f} s wall",
+                end="",
+                file=progress,
+                flush=True,
+            )
+        return now
 
     def tripped(new: list[FaultEvent]) -> None:
         for event in new:
@@ -189,12 +212,19 @@ def run_task(
                 print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
             if on_fault is not None:
                 on_fault(event)
+            if stream is not None:
+                stream.publish(
+                    "/diagnostics",
+                    "diagnostic_msgs/msg/DiagnosticArray",
+                    event.time,
+                    supervisor_diagnostics(event),
+                )
 
     try:
         check_period(period, robot.timestep)
-        settings = getattr(controller, "module_settings", None)
-        if settings is not None:
-            robot.configure_modules(settings())
+        settings = controller.module_settings()
+        if settings.given():
+            robot.configure(settings)
         for _ in range(int(round(run_time / period))):
             if stop.requested:
                 break
@@ -203,7 +233,8 @@ def run_task(
                 twin.remove_object(events.pop(0).remove)
             while faults and faults[0].at <= t + 1e-9:
                 fault = faults.pop(0)
-                twin.apply_fault(fault.kind, fault.member, fault.duration)
+                twin.apply_fault(fault.kind, fault.member, t, fault.duration)
+            twin.update(t)
             try:
                 observation = robot.read()
             except ModuleTimeout as exc:
@@ -211,7 +242,7 @@ def run_task(
                 break
             holding = held or (hooks is not None and hooks.before_tick(t))
             if holding:
-                command = _hold_command(members)
+                command = _hold_command(members, template)
             else:
                 reference = the_plan.reference(t)
                 if hooks is not None:
@@ -223,23 +254,19 @@ def run_task(
                 if not held:
                     held = True
                     robot.stop()
-                    command = _hold_command(members)
+                    command = _hold_command(members, template)
             robot.write(command.members)
-            recorder.tick(t, observation, command, robot.record())
+            extra = {**robot.record(), "supervisor_held": held, "supervisor_faults": len(new)}
+            row = _row(t, observation, command, members, extra)
+            recorder.write(row)
+            if stream is not None:  # the MCAP log takes numbers only (not 'rejected' yet)
+                stream.tick({k: v for k, v in row.items() if not isinstance(v, str)})
             if hooks is not None:
-                hooks.after_tick(t, _last_row(recorder))
+                hooks.after_tick(t, row)
             if held and supervisor.policy in ("stop", "abort"):
                 break
-            now = time.perf_counter()
-            if progress is not None and now - last_progress >= PROGRESS_PERIOD:
-                last_progress = now
-                print(
-                    f"\r{task.name} on {backend}: {t:7.2f} / {run_time:.2f} s simulated, "
-                    f"{now - wall_start:6.1f} s wall",
-                    end="",
-                    file=progress,
-                    flush=True,
-                )
+            if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
+                last_progress = show(t)
             try:
                 robot.advance(period)
             except DivergenceError as exc:
@@ -254,15 +281,16 @@ def run_task(
             robot.stop()
         finally:
             robot.close()
-            recording = recorder.finish(
-                {
-                    "task": task.name,
-                    "backend": backend,
-                    "control_period": period,
-                    "faults": [f.to_json() for f in supervisor.faults],
-                }  # fmt: skip
-            )
-            path = recording.save(log) if log is not None else None
+            faults_json = [f.to_json() for f in supervisor.faults]
+            recorder.metadata["faults"] = faults_json
+            recording = recorder.recording(members)
+            path = None
+            if stream is not None:
+                stream.close({"faults": faults_json})
+                path = stream.path
+            elif log is not None:
+                path = recording.save(log)
+    show(t)
     if progress is not None:
         print(file=progress, flush=True)
     metrics = task_metrics(task, the_plan, truss, recording)
@@ -279,6 +307,31 @@ def run_task(
         stop.reason if stop.requested else "",
         recording,
     )
+
+
+def supervisor_diagnostics(event: FaultEvent) -> dict[str, Any]:
+    """A fault and its reaction as a ``diagnostic_msgs/msg/DiagnosticArray`` (level ERROR)."""
+    stamp = {"sec": int(event.time // 1), "nanosec": int(round(event.time % 1 * 1e9)) % 10**9}
+    values = {"kind": event.kind, "member": event.member or "", "reaction": event.reaction}
+    return {
+        "header": {"stamp": stamp, "frame_id": "world"},
+        "status": [
+            {
+                "level": 2,
+                "name": "vtt/supervisor",
+                "message": event.detail,
+                "hardware_id": event.member or "",
+                "values": [{"key": k, "value": v} for k, v in values.items()],
+            }
+        ],
+    }
+
+
+def _open_log(log: str | Path | None, truss, task: Task, metadata: dict[str, Any]):
+    """A streaming MCAP log for a ``.mcap`` path (None otherwise: the .npz is saved at the end)."""
+    if log is None or Path(log).suffix.lower() != ".mcap":
+        return None
+    return RunLog(log, LogLayout.of_truss(truss, task.controlled_nodes), metadata)
 
 
 def _rmse(values: np.ndarray) -> float:

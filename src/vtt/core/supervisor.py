@@ -25,7 +25,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-from vtt.signals import Command, Observation
+from vtt.core.signals import Command, Observation
 from vtt.truss.model import Truss
 from vttmod.modes import (
     STATUS_LENGTH_RANGE,
@@ -168,7 +168,7 @@ class Supervisor:
         if command is not None:
             self._rejected = 0 if command.valid else self._rejected + 1
             if self._rejected >= self.rejection_ticks:
-                reason = command.info.get("rejected", "rejected")
+                reason = getattr(command.diagnostics, "rejected", "") or "rejected"
                 add("rejected", None, f"{self._rejected} ticks in a row: {reason}")
         return new
 
