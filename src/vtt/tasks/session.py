@@ -185,7 +185,9 @@ def run_task(
     recorder = Recorder(columns, int(round(run_time / period)))
     metadata = {"task": task.name, "backend": backend, "control_period": period}
     recorder.open(columns, metadata)
-    stream = _open_log(log, truss, task, metadata)
+    stream = _open_log(log, truss, task)
+    if stream is not None:
+        stream.open(columns, metadata)
     template = controller.diagnostics_template()
     wall_start = time.perf_counter()
     last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
@@ -259,8 +261,8 @@ def run_task(
             extra = {**robot.record(), "supervisor_held": held, "supervisor_faults": len(new)}
             row = _row(t, observation, command, members, extra)
             recorder.write(row)
-            if stream is not None:  # the MCAP log takes numbers only (not 'rejected' yet)
-                stream.tick({k: v for k, v in row.items() if not isinstance(v, str)})
+            if stream is not None:
+                stream.write(row)
             if hooks is not None:
                 hooks.after_tick(t, row)
             if held and supervisor.policy in ("stop", "abort"):
@@ -327,11 +329,11 @@ def supervisor_diagnostics(event: FaultEvent) -> dict[str, Any]:
     }
 
 
-def _open_log(log: str | Path | None, truss, task: Task, metadata: dict[str, Any]):
+def _open_log(log: str | Path | None, truss, task: Task) -> RunLog | None:
     """A streaming MCAP log for a ``.mcap`` path (None otherwise: the .npz is saved at the end)."""
     if log is None or Path(log).suffix.lower() != ".mcap":
         return None
-    return RunLog(log, LogLayout.of_truss(truss, task.controlled_nodes), metadata)
+    return RunLog(log, LogLayout.of_truss(truss, task.controlled_nodes))
 
 
 def _rmse(values: np.ndarray) -> float:
