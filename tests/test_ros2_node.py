@@ -284,6 +284,9 @@ def test_every_topic_reaches_an_independent_participant_with_ros2_type_hashes(do
     assert {s.hardware_id for s in status} == set(truss.member_names)
     clocks = [seconds(c.clock) for _, c in peer.samples["/clock"]]
     assert all(0 <= c <= 3.0 for c in clocks)
+    # paced at --speed 1: the member states of 3 simulated s arrive over about 3 wall s
+    arrivals = [t for t, _ in peer.samples["/vtt/member_states"]]
+    assert arrivals[-1] - arrivals[0] >= 0.9 * (stamps[-1] - stamps[0])
     # the node in the ROS 2 graph, its endpoints' GIDs among the DDS publications
     info = peer.latest("ros_discovery_info")
     assert [(n.node_namespace, n.node_name) for n in info.node_entities_info_seq] in (
