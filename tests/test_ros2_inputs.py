@@ -4,6 +4,8 @@ resume, and the DDS types against the message layer's own encoding."""
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,3 +162,13 @@ def test_ros_domain_comes_from_the_option_then_the_environment(monkeypatch) -> N
     monkeypatch.setenv("ROS_DOMAIN_ID", "x")
     with pytest.raises(VttError, match="ROS_DOMAIN_ID"):
         ros_domain(None)
+
+
+def test_only_the_ros2_node_imports_cyclonedds() -> None:
+    src = Path(__file__).resolve().parents[1] / "src"
+    importers = sorted(
+        str(path.relative_to(src))
+        for path in src.rglob("*.py")
+        if re.search(r"^\s*(import|from)\s+cyclonedds\b", path.read_text(), re.MULTILINE)
+    )
+    assert importers == ["vtt/ros2/dds.py"]

@@ -412,12 +412,16 @@ def test_targets_move_the_node_stop_holds_and_bad_input_is_refused(domain, tmp_p
             return False
 
         peer.wait(all_hold, 10.0, "every module in hold")
+        later = [a for _, a in peer.samples["/diagnostics"][sent:]]
         held = next(
             stamp(a.header)
-            for _, a in peer.samples["/diagnostics"][sent:]
+            for a in later
             if {v.value for s in a.status for v in s.values if v.key == "mode"} == {"hold"}
         )
-        assert held <= stopped_at + 3 * CONTROL_PERIOD + 1e-9
+        # the node says which tick took the stop: a tick or two after the last /clock seen
+        taken = next(stamp(a.header) for a in later if a.status[0].name == "vtt/stop")
+        assert stopped_at <= taken <= stopped_at + 0.2
+        assert taken <= held <= taken + 3 * CONTROL_PERIOD + 1e-9
         # latched: still held a while later, the node where it stopped
         frozen = node_position(peer)
         time.sleep(0.5)

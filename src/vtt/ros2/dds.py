@@ -194,8 +194,9 @@ class Graph:
         except DDSException as exc:
             raise DdsError(f"cannot join DDS domain {domain}: {exc}") from exc
         self._topics: dict[str, Topic] = {}
-        self._writers: dict[str, tuple[str, DataWriter]] = {}
-        self._readers: dict[str, tuple[str, DataReader]] = {}
+        self._writers: dict[str, tuple[str, Any]] = {}
+        self._readers: dict[str, tuple[str, Any]] = {}
+        self.closed = False
 
     @property
     def gid(self) -> bytes:
@@ -211,33 +212,35 @@ class Graph:
 
     def writer(self, ros_topic: str, type_name: str, profile: Profile) -> DataWriter:
         """The writer of ``ros_topic`` (made and announced the first time)."""
-        if ros_topic not in self._writers:
-            writer = DataWriter(
-                self.participant,
-                self._topic(ros_topic, type_name),
-                qos=qos(profile, type_hash_user_data(type_name)),
-            )
-            self._writers[ros_topic] = (type_name, writer)
-            self.announce()
-        return self._writers[ros_topic][1]
+        return self._endpoint(self._writers, DataWriter, ros_topic, type_name, profile)
 
     def reader(self, ros_topic: str, type_name: str, profile: Profile) -> DataReader:
         """The reader of ``ros_topic`` (made and announced the first time)."""
-        if ros_topic not in self._readers:
-            reader = DataReader(
-                self.participant,
-                self._topic(ros_topic, type_name),
-                qos=qos(profile, type_hash_user_data(type_name)),
+        return self._endpoint(self._readers, DataReader, ros_topic, type_name, profile)
+
+    def _endpoint(
+        self,
+        endpoints: dict[str, tuple[str, Any]],
+        kind: Any,
+        ros_topic: str,
+        type_name: str,
+        profile: Profile,
+    ) -> Any:
+        if ros_topic not in endpoints:
+            topic = self._topic(ros_topic, type_name)
+            endpoint = kind(
+                self.participant, topic, qos=qos(profile, type_hash_user_data(type_name))
             )
-            self._readers[ros_topic] = (type_name, reader)
+            endpoints[ros_topic] = (type_name, endpoint)
             self.announce()
-        return self._readers[ros_topic][1]
+        known, endpoint = endpoints[ros_topic]
+        if known != type_name:
+            raise DdsError(f"{ros_topic} carries {known}, not {type_name}")
+        return endpoint
 
     def publish(self, ros_topic: str, type_name: str, message: Mapping[str, Any]) -> None:
         """Write ``message`` (a ``type_name`` mapping) on ``ros_topic`` (its writer made before)."""
-        known, writer = self._writers[ros_topic]
-        if known != type_name:
-            raise DdsError(f"{ros_topic} carries {known}, not {type_name}")
+        _, writer = self._writers[ros_topic]
         writer.write(to_sample(type_name, message))
 
     def take(self, ros_topic: str, limit: int = 64) -> list[dict[str, Any]]:
@@ -264,13 +267,10 @@ class Graph:
         self._announcer.write(to_sample(DISCOVERY_TYPE, self.entities_info()))
 
     def close(self) -> None:
-        """Leave the graph: announce no node, then delete the participant."""
-        try:
-            self._announcer.write(
-                to_sample(DISCOVERY_TYPE, {"gid": gid(self.gid), "node_entities_info_seq": []})
-            )
-        finally:
-            self._writers.clear()
-            self._readers.clear()
-            self._topics.clear()
-            del self.participant
+        """Leave the graph: announce no node (the participant goes with the process or GC)."""
+        if self.closed:
+            return
+        self.closed = True
+        self._announcer.write(
+            to_sample(DISCOVERY_TYPE, {"gid": gid(self.gid), "node_entities_info_seq": []})
+        )

@@ -42,8 +42,8 @@ GRASP_FORCE_TOPIC = "/vtt/grasp_force"
 CLOCK_TOPIC = "/clock"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 
-#: ``diagnostic_msgs/msg/DiagnosticStatus`` level of a refused input.
-LEVEL_ERROR = 2
+#: ``diagnostic_msgs/msg/DiagnosticStatus`` levels: resumed, stopped, a refused input.
+LEVEL_OK, LEVEL_WARN, LEVEL_ERROR = 0, 1, 2
 
 
 @dataclass(frozen=True)
@@ -106,7 +106,6 @@ class Ros2Node(RobotTopics):
         if simulated:
             graph.writer(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", profile(CLOCK_TOPIC))
         self._wall_start: float | None = None
-        self._time = 0.0
 
     def _subscriptions(self) -> tuple[Subscription, ...]:
         inputs = self.inputs
@@ -137,14 +136,26 @@ class Ros2Node(RobotTopics):
 
     # --- the runner's hooks ----------------------------------------------------------------
     def before_tick(self, t: float) -> bool:
-        """Take every subscription's new messages, in topic order; True while stopped."""
-        self._time = t
+        """Take every subscription's new messages, in topic order; True while stopped.
+
+        A change between stopped and running is reported on ``/diagnostics``
+        (``vtt/stop``), stamped with this tick: the tick whose command holds, or
+        controls again."""
+        was_stopped = self.inputs.stopped
         for sub in self.subscriptions:
             for message in self.graph.take(sub.topic):
                 try:
                     sub.take(message)
                 except (InputRefused, KeyError, TypeError, ValueError) as exc:
                     self._refuse(t, sub.topic, exc)
+        if self.inputs.stopped != was_stopped:
+            if self.inputs.stopped:
+                line = "stopped by /vtt/stop: every module in hold until /vtt/resume"
+            else:
+                line = "resumed by /vtt/resume"
+            self._status(
+                t, LEVEL_WARN if self.inputs.stopped else LEVEL_OK, "stop", line, STOP_TOPIC
+            )
         return self.inputs.stopped
 
     def reference(self, t: float, reference: Any) -> Any:
@@ -171,11 +182,15 @@ class Ros2Node(RobotTopics):
     def _refuse(self, t: float, topic: str, error: Exception) -> None:
         line = f"refused a message on {topic}: {error}"
         self.refused.append(line)
+        self._status(t, LEVEL_ERROR, "inputs", line, topic)
+
+    def _status(self, t: float, level: int, name: str, line: str, topic: str) -> None:
+        """Print ``line`` and publish it as the node's status ``vtt/<name>``."""
         if self.report is not None:
             print(f"\nvtt ros2: t = {t:.3f} s: {line}", file=self.report, flush=True)
         status = {
-            "level": LEVEL_ERROR,
-            "name": f"{NODE_NAME}/inputs",
+            "level": level,
+            "name": f"{NODE_NAME}/{name}",
             "message": line,
             "hardware_id": NODE_NAME,
             "values": [{"key": "topic", "value": topic}],
