@@ -4,7 +4,9 @@ resume, and the DDS types against the message layer's own encoding."""
 from __future__ import annotations
 
 import math
+import os
 import re
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,6 +18,7 @@ from vtt.core import cdr
 from vtt.core.ros2msg import MESSAGES
 from vtt.errors import VttError
 from vtt.ros2.inputs import InputRefused, Inputs
+from vtt.ros2.qos import DEFAULT
 from vtt.truss.library import configuration
 from vttmod.module import FREE_SPEED
 
@@ -172,3 +175,29 @@ def test_only_the_ros2_node_imports_cyclonedds() -> None:
         if re.search(r"^\s*(import|from)\s+cyclonedds\b", path.read_text(), re.MULTILINE)
     )
     assert importers == ["vtt/ros2/dds.py"]
+
+
+def test_a_publisher_leaving_is_not_taken_for_a_message() -> None:
+    dds = pytest.importorskip("vtt.ros2.dds")
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.topic import Topic
+
+    graph = dds.Graph("vtt_test", domain=200 + os.getpid() % 30)
+    try:
+        graph.reader("/vtt/stop", "std_msgs/msg/Empty", DEFAULT)
+        kind = dds.idl_type("std_msgs/msg/Empty")
+        topic = Topic(graph.participant, "rt/vtt/stop", kind)
+        writer = DataWriter(graph.participant, topic, qos=dds.qos(DEFAULT))
+        writer.write(kind(structure_needs_at_least_one_member=0))
+        deadline = time.monotonic() + 5.0
+        taken: list = []
+        while not taken and time.monotonic() < deadline:
+            taken = graph.take("/vtt/stop")
+            time.sleep(0.01)
+        assert taken == [{"structure_needs_at_least_one_member": 0}]
+        writer.dispose(kind(structure_needs_at_least_one_member=0))  # a publisher leaving
+        del writer
+        time.sleep(0.1)
+        assert graph.take("/vtt/stop") == []
+    finally:
+        graph.close()

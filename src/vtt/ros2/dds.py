@@ -244,9 +244,14 @@ class Graph:
         writer.write(to_sample(type_name, message))
 
     def take(self, ros_topic: str, limit: int = 64) -> list[dict[str, Any]]:
-        """The messages received on ``ros_topic`` since the last call, oldest first."""
-        _, reader = self._readers[ros_topic]
-        return [from_sample(s) for s in reader.take(limit) if dataclasses.is_dataclass(s)]
+        """The messages received on ``ros_topic`` since the last call, oldest first.
+
+        Only data: the notice DDS gives when a publisher leaves (an invalid sample,
+        no message) is dropped, so that a ``ros2 topic pub --once`` ending is not
+        taken for a second message."""
+        type_name, reader = self._readers[ros_topic]
+        kind = idl_type(type_name)
+        return [from_sample(s) for s in reader.take(limit) if isinstance(s, kind)]
 
     def entities_info(self) -> dict[str, Any]:
         """This participant's ``ParticipantEntitiesInfo``: the node and its endpoints' GIDs."""
