@@ -148,12 +148,12 @@ def test_the_dds_types_encode_as_the_message_layer_does() -> None:
         rng = np.random.default_rng(sum(map(ord, name)))
         for _ in range(5):
             value = _random_value(name, rng)
-            sample = dds.to_sample(name, value)
-            data = sample.serialize(use_version_2=False)
-            assert data == cdr.encode(name, value), name
-            assert type(sample).__idl_typename__ == name.replace("/msg/", "::msg::dds_::") + "_"
-            again = dds.from_sample(type(sample).deserialize(data))
-            assert cdr.encode(name, again) == data
+            data = cdr.encode(name, value)
+            kind = dds.idl_type(name)
+            assert kind.__idl_typename__ == name.replace("/msg/", "::msg::dds_::") + "_"
+            sample = kind.deserialize(data)  # the derived type reads the message layer's bytes
+            assert sample.serialize(use_version_2=False) == data, name  # and writes them
+            assert cdr.encode(name, dds.from_sample(sample)) == data
 
 
 def test_ros_domain_comes_from_the_option_then_the_environment(monkeypatch) -> None:

@@ -9,6 +9,7 @@ module reproduces:
 - every reader and writer carries ``typehash=RIHS01_<hex>;`` in its USER_DATA, the
   participant ``enclave=/;``;
 - writers do not dispose on unregister (``autodispose`` off), as rmw's;
+- samples are written as the message layer encodes them (:mod:`vtt.core.cdr`);
 - the node's name and its readers' and writers' GIDs are announced on
   ``ros_discovery_info`` (``rmw_dds_common/msg/ParticipantEntitiesInfo``): a GID is
   the entity's 16-byte DDS GUID (rmw_cyclonedds_cpp's ``convert_guid_to_gid``).
@@ -26,7 +27,7 @@ import functools
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
+from cyclonedds._clayer import ddspy_write
 from cyclonedds.core import DDSException
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct, make_idl_struct
@@ -37,7 +38,8 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
-from vtt.core.ros2msg import dds_type_name, default_value, message_type
+from vtt.core import cdr
+from vtt.core.ros2msg import dds_type_name, message_type
 from vtt.core.typehash import type_hash
 from vtt.errors import VttError
 from vtt.ros2.qos import DISCOVERY, Profile
@@ -102,26 +104,6 @@ def idl_type(name: str) -> type[IdlStruct]:
     return make_idl_struct(name.rsplit("/", 1)[1] + "_", dds_type_name(name), fields)
 
 
-def to_sample(name: str, value: Mapping[str, Any]) -> IdlStruct:
-    """The DDS sample of message ``value`` (fields left out take their defaults)."""
-    defaults = default_value(name)
-    kwargs: dict[str, Any] = {}
-    for field in message_type(name).fields:
-        item = value.get(field.name, defaults[field.name])
-        ftype = field.type
-        if not ftype.is_primitive:
-            if ftype.array is None:
-                item = to_sample(ftype.base, item)
-            else:
-                item = [to_sample(ftype.base, x) for x in item]
-        elif ftype.array is not None and ftype.base != "string":
-            item = np.asarray(item).tolist()
-        elif ftype.array is not None:
-            item = list(item)
-        kwargs[field.name] = item
-    return idl_type(name)(**kwargs)
-
-
 def from_sample(sample: Any) -> Any:
     """A DDS sample as the message layer's plain mapping (lists for arrays)."""
     if dataclasses.is_dataclass(sample) and not isinstance(sample, type):
@@ -157,6 +139,19 @@ def qos(profile: Profile, user_data: bytes = b"") -> Qos:
     if user_data:
         policies.append(Policy.Userdata(user_data))
     return Qos(*policies)
+
+
+def _write_cdr(writer: DataWriter, data: bytes) -> None:
+    """Write ``data``, a sample already in XCDR1 (with its header), on ``writer``.
+
+    ``DataWriter.write`` serialises an IDL sample and hands the bytes to this same
+    call; the message layer's encoder gives those bytes directly (equal to the
+    derived type's own, tested) and six times faster, which keeps a tick's dozen
+    messages well inside the control period.
+    """
+    padded = data + bytes(-len(data) % 4)  # as DataWriter.write pads them
+    if ddspy_write(writer._ref, padded) < 0:
+        raise DdsError(f"writing on {writer.topic.name} failed")
 
 
 def type_hash_user_data(name: str) -> bytes:
@@ -241,7 +236,7 @@ class Graph:
     def publish(self, ros_topic: str, type_name: str, message: Mapping[str, Any]) -> None:
         """Write ``message`` (a ``type_name`` mapping) on ``ros_topic`` (its writer made before)."""
         _, writer = self._writers[ros_topic]
-        writer.write(to_sample(type_name, message))
+        _write_cdr(writer, cdr.encode(type_name, message))
 
     def take(self, ros_topic: str, limit: int = 64) -> list[dict[str, Any]]:
         """The messages received on ``ros_topic`` since the last call, oldest first.
@@ -269,13 +264,12 @@ class Graph:
 
     def announce(self) -> None:
         """Publish :meth:`entities_info` on ``ros_discovery_info`` (rmw does at each change)."""
-        self._announcer.write(to_sample(DISCOVERY_TYPE, self.entities_info()))
+        _write_cdr(self._announcer, cdr.encode(DISCOVERY_TYPE, self.entities_info()))
 
     def close(self) -> None:
         """Leave the graph: announce no node (the participant goes with the process or GC)."""
         if self.closed:
             return
         self.closed = True
-        self._announcer.write(
-            to_sample(DISCOVERY_TYPE, {"gid": gid(self.gid), "node_entities_info_seq": []})
-        )
+        goodbye = {"gid": gid(self.gid), "node_entities_info_seq": []}
+        _write_cdr(self._announcer, cdr.encode(DISCOVERY_TYPE, goodbye))
