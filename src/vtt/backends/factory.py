@@ -1,9 +1,11 @@
-"""Backends by name: the digital twin (``sim``), the emulator, or a robot file.
+"""A robot from its robot file, and scripted faults on the simulated backends.
 
-Tasks and experiments get their backend here and never import one directly.
-Scene events (a stand taken away) and scripted faults (a load cell stuck, a
-module powered off or rebooted) are applied through :class:`ScriptedTwin`, the
-one place that reaches into a simulated backend.
+:func:`robot_backend` opens the real robot for a task (the simulated backends
+come from :class:`vtt.experiments.backends.BackendFactory`). Scripted faults (a
+load cell stuck or saturated, a module powered off or rebooted, a burst of link
+loss) are applied through :class:`ScriptedTwin`, the one place that reaches into
+a simulated backend: the emulator's electronics and radio, the twin's plant
+readings, modules and links.
 """
 
 from __future__ import annotations
@@ -16,12 +18,8 @@ import numpy as np
 
 from vtt.core.backend import Backend
 from vtt.errors import BackendError
-from vtt.sim.backend import SimParams
-from vtt.sim.scene import Scene
 from vttmod.module import MemberModule
 from vttmod.sensing import HX711_MAX
-
-BACKENDS = ("sim", "emulator")
 
 #: Scripted fault kinds each simulated backend can apply.
 FAULT_KINDS = ("load_cell_stuck", "load_cell_saturated", "power_off", "reboot", "link_loss")
@@ -102,54 +100,24 @@ class _LinkBurst:
         return getattr(self.links, name)
 
 
-def make_backend(
-    kind: str,
-    scene: Scene,
-    params: SimParams,
-    seed: int,
-    port: str | None = None,
-) -> Backend:
-    """The backend ``kind``: ``sim``, ``emulator``, or the path of a robot file (``port``:
-    the master's serial port)."""
-    if kind == "sim":
-        from vtt.sim.backend import SimBackend
+def robot_backend(path: str | Path, port: str | None, members: tuple[str, ...]) -> Backend:
+    """The real robot of robot file ``path`` on the master's serial ``port``."""
+    path = Path(path)
+    if path.suffix.lower() not in (".yaml", ".yml", ".json") or not path.exists():
+        raise BackendError(f"unknown backend '{path}'; valid: sim, emulator or a robot file")
+    if port is None:
+        raise BackendError(f"backend {path}: give the master's serial port with --port")
+    from vtt.backends.bridge import HardwareBackend
 
-        return SimBackend(scene, params, seed=seed)
-    if kind == "emulator":
-        from vtt.backends.emulator import EmulatorBackend
-
-        return EmulatorBackend(scene, params, seed)
-    path = Path(kind)
-    if path.suffix.lower() in (".yaml", ".yml", ".json") and path.exists():
-        if port is None:
-            raise BackendError(f"backend {kind}: give the master's serial port with --port")
-        from vtt.backends.bridge import HardwareBackend
-
-        return HardwareBackend(path, port, members=scene.truss.member_names)
-    raise BackendError(f"unknown backend '{kind}'; valid: {list(BACKENDS)} or a robot file")
+    return HardwareBackend(path, port, members=members)
 
 
 class ScriptedTwin:
-    """Scene events and scripted faults on a simulated backend (nothing on a real robot)."""
+    """Scripted faults on a simulated backend (a real robot refuses them)."""
 
     def __init__(self, backend: Backend) -> None:
         self.backend = backend
         self.kind = type(backend).__name__
-
-    def _plant(self):
-        plant = getattr(self.backend, "plant", None)
-        if plant is None:
-            emulator = getattr(self.backend, "emulator", None)
-            plant = getattr(emulator, "plant", None)
-        if plant is None:
-            raise BackendError(f"{self.kind} has no simulated scene to change")
-        return plant
-
-    def remove_object(self, name: str) -> None:
-        """Take scene object ``name`` away (its collisions switched off)."""
-        model = self._plant().model
-        geom = model.geom(name).id
-        model.geom_contype[geom] = model.geom_conaffinity[geom] = 0
 
     def _radio(self) -> Any:
         """The object that owns the radio links (``_down``, ``_up``)."""
@@ -159,7 +127,11 @@ class ScriptedTwin:
         """Apply scripted fault ``kind`` to ``member``'s module at run time ``t`` [s]."""
         emulator = getattr(self.backend, "emulator", None)
         backend = "emulator" if emulator is not None else "sim"
-        if kind not in SUPPORTED_FAULTS[backend] or not hasattr(self._radio(), "_down"):
+        if not hasattr(self._radio(), "_down"):
+            raise BackendError(
+                f"{self.kind} cannot script a '{kind}' fault: on a real robot, make it happen"
+            )
+        if kind not in SUPPORTED_FAULTS[backend]:
             raise BackendError(
                 f"the {backend} backend cannot script a '{kind}' fault; it can: "
                 f"{list(SUPPORTED_FAULTS[backend])}"

@@ -1,9 +1,10 @@
 """The host controller as a ROS 2 node: a task run whose topics are on DDS.
 
 :class:`Ros2Node` plugs into the task runner (:func:`vtt.tasks.session.run_task`,
-as its hooks). Each control tick it
+as its hooks: a controller around the task's, and a row sink). Each control tick it
 
-1. takes what arrived on the subscriptions (``/vtt/stop`` and ``/vtt/resume``,
+1. takes what arrived on the subscriptions when the runner asks the controller for
+   its command (:meth:`Ros2Node.controller` wraps the task's) (``/vtt/stop`` and ``/vtt/resume``,
    ``/vtt/grasp_force``, each controlled node's ``target_position`` and
    ``target_force``), refusing bad input with a diagnostic (:mod:`vtt.ros2.inputs`);
 2. holds every module while stopped, or gives the controller the task's reference
@@ -19,12 +20,16 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, TextIO
 
 from vtt.control.config import CONTROL_PERIOD
+from vtt.core.recorder import Column
 from vtt.core.runlog import LogLayout, RobotTopics
+from vtt.core.runner import Controller
+from vtt.core.signals import Command, Diagnostics, ModuleSettings, Observation
+from vtt.core.supervisor import hold_command
 from vtt.errors import VttError
 from vtt.ros2.dds import Graph
 from vtt.ros2.inputs import InputRefused, Inputs
@@ -106,6 +111,7 @@ class Ros2Node(RobotTopics):
         if simulated:
             graph.writer(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", profile(CLOCK_TOPIC))
         self._wall_start: float | None = None
+        self._next_time = 0.0  # run time of the coming tick [s]
 
     def _subscriptions(self) -> tuple[Subscription, ...]:
         inputs = self.inputs
@@ -134,13 +140,40 @@ class Ros2Node(RobotTopics):
         self.graph.writer(topic, type_name, profile(topic))
         self.graph.publish(topic, type_name, message)
 
-    # --- the runner's hooks ----------------------------------------------------------------
-    def before_tick(self, t: float) -> bool:
+    # --- the runner's hooks: the controller it drives, and a row sink ------------------
+    def controller(self, inner: Controller) -> Controller:
+        """The controller the runner drives: ``inner`` with the topics' inputs."""
+        return _NodeController(self, inner)
+
+    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
+        self._wall_start = None
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        """Publish the tick, then wait for the wall clock to reach its end."""
+        t = float(row["time"])
+        self._next_time = t + CONTROL_PERIOD
+        self.topics(t, row)
+        if self.simulated:
+            self.publish(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", t, {"clock": _stamp(t)})
+        if math.isinf(self.speed):
+            return
+        now = time.perf_counter()
+        if self._wall_start is None:
+            self._wall_start = now - t / self.speed
+        wait = self._wall_start + (t + CONTROL_PERIOD) / self.speed - now
+        if wait > 0:
+            time.sleep(wait)
+
+    def close(self) -> None:
+        pass
+
+    def take_inputs(self) -> bool:
         """Take every subscription's new messages, in topic order; True while stopped.
 
         A change between stopped and running is reported on ``/diagnostics``
         (``vtt/stop``), stamped with this tick: the tick whose command holds, or
         controls again."""
+        t = self._next_time
         was_stopped = self.inputs.stopped
         for sub in self.subscriptions:
             for message in self.graph.take(sub.topic):
@@ -153,31 +186,9 @@ class Ros2Node(RobotTopics):
                 line = "stopped by /vtt/stop: every module in hold until /vtt/resume"
             else:
                 line = "resumed by /vtt/resume"
-            self._status(
-                t, LEVEL_WARN if self.inputs.stopped else LEVEL_OK, "stop", line, STOP_TOPIC
-            )
+            level = LEVEL_WARN if self.inputs.stopped else LEVEL_OK
+            self._status(t, level, "stop", line, STOP_TOPIC)
         return self.inputs.stopped
-
-    def reference(self, t: float, reference: Any) -> Any:
-        """The task's reference with the topics' targets and forces (a direct member
-        controller's None passes unchanged)."""
-        if reference is None:
-            return None
-        return self.inputs.reference(reference, CONTROL_PERIOD)
-
-    def after_tick(self, t: float, row: dict[str, Any]) -> None:
-        """Publish the tick, then wait for the wall clock to reach its end."""
-        self.topics(t, row)
-        if self.simulated:
-            self.publish(CLOCK_TOPIC, "rosgraph_msgs/msg/Clock", t, {"clock": _stamp(t)})
-        if math.isinf(self.speed):
-            return
-        now = time.perf_counter()
-        if self._wall_start is None:
-            self._wall_start = now - t / self.speed
-        wait = self._wall_start + (t + CONTROL_PERIOD) / self.speed - now
-        if wait > 0:
-            time.sleep(wait)
 
     def _refuse(self, t: float, topic: str, error: Exception) -> None:
         line = f"refused a message on {topic}: {error}"
@@ -202,3 +213,25 @@ class Ros2Node(RobotTopics):
             t,
             {"header": header, "status": [status]},
         )
+
+
+class _NodeController:
+    """The task's controller as the node drives it: every module held while stopped, else
+    the task's reference with the topics' targets and forces."""
+
+    def __init__(self, node: Ros2Node, inner: Controller) -> None:
+        self.node, self.inner = node, inner
+
+    def step(self, observation: Observation, reference: Any, dt: float) -> Command:
+        if self.node.take_inputs():  # every member of the truss, reporting or not
+            members = self.node.layout.members
+            return hold_command(members, self.inner.diagnostics_template())
+        if reference is not None:  # a direct member controller has none
+            reference = self.node.inputs.reference(reference, dt)
+        return self.inner.step(observation, reference, dt)
+
+    def diagnostics_template(self) -> Diagnostics:
+        return self.inner.diagnostics_template()
+
+    def module_settings(self) -> ModuleSettings:
+        return self.inner.module_settings()

@@ -14,23 +14,25 @@ from __future__ import annotations
 import math
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, TextIO
 
 import numpy as np
 
-from vtt.backends.factory import ScriptedTwin, make_backend
+from vtt.backends.factory import ScriptedTwin, robot_backend
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
-from vtt.core.recorder import Column, Recorder, Recording
+from vtt.core.recorder import Column, Recording, RowSink
 from vtt.core.runlog import LogLayout, RunLog
-from vtt.core.runner import _row, check_period, run_columns
-from vtt.core.signals import Command, Diagnostics, MemberCommand
+from vtt.core.runner import Controller, run
+from vtt.core.signals import Command, Observation
 from vtt.core.supervisor import FaultEvent, Supervisor
-from vtt.errors import BackendError, DivergenceError, ModuleTimeout, SimulationError
+from vtt.experiments.backends import BACKENDS, BackendFactory
+from vtt.sim.backend import SimParams
+from vtt.sim.scene import Scene
 from vtt.tasks.preflight import controller_config, preflight, run_duration, task_truss
 from vtt.tasks.references import Plan, plan
 from vtt.tasks.scene import task_scene, twin_params
@@ -39,6 +41,9 @@ from vtt.tasks.spec import GraspMotion, GraspSequence, MemberForceRamp, NodeForc
 #: A carried object is held while its centre stays this close to the grasp midpoint
 #: [m]: a quarter of the paper's 20 cm cube (the grasp experiment's threshold).
 HELD_DISTANCE = 0.05
+
+#: The ROS 2 type of the supervisor's faults on ``/diagnostics``.
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 #: Wall time between progress lines [s].
 PROGRESS_PERIOD = 1.0
@@ -55,19 +60,13 @@ class StopRequest:
         self.requested, self.reason = True, reason
 
 
-class RunHooks(Protocol):
-    """Outside inputs and outputs of a run (the ROS 2 node), called once per control tick."""
+class RunHooks(RowSink, Protocol):
+    """Outside inputs and outputs of a run (the ROS 2 node): it stands between the task's
+    controller and the runner (to change the reference, or hold every module), and gets
+    every row as a sink."""
 
-    def before_tick(self, t: float) -> bool:
-        """Take the outside inputs at run time ``t`` [s]; True holds every module this tick."""
-        ...
-
-    def reference(self, t: float, reference: Any) -> Any:
-        """The controller's reference at ``t`` [s], from the task's ``reference``."""
-        ...
-
-    def after_tick(self, t: float, row: dict[str, Any]) -> None:
-        """The tick's recorded columns (``row``, as the log gets them), once written."""
+    def controller(self, inner: Controller) -> Controller:
+        """The controller the runner drives, around the task's ``inner`` one."""
         ...
 
 
@@ -128,15 +127,11 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-#: The supervisor's columns, recorded on every tick beside the run's.
-SUPERVISOR_COLUMNS = (
-    Column("supervisor_held", (), "bool", "", "the supervisor holds every module"),
-    Column("supervisor_faults", (), "int64", "", "faults the supervisor saw in this tick"),
-)
-
-
-def _hold_command(members: tuple[str, ...], diagnostics: Diagnostics) -> Command:
-    return Command({m: MemberCommand.hold() for m in members}, (), True, diagnostics)
+def make_backend(kind: str, scene: Scene, params: SimParams, seed: int, port: str | None):
+    """The backend ``kind``: ``sim``, ``emulator`` (:class:`BackendFactory`) or a robot file."""
+    if kind in BACKENDS:
+        return BackendFactory(kind)(scene, params, seed)
+    return robot_backend(kind, port, scene.truss.member_names)
 
 
 def _controller(task: Task, the_plan: Plan, truss):
@@ -149,6 +144,22 @@ def _controller(task: Task, the_plan: Plan, truss):
     if task.controller.name == "length" and isinstance(ref, (GraspMotion, GraspSequence)):
         options["grasp_nodes"] = tuple(ref.nodes)
     return make_controller(task.controller.name, truss, config, **options)
+
+
+class _LogWithResult:
+    """The run's MCAP log as the runner's sink, closed with the run's result (its faults)."""
+
+    def __init__(self, log: RunLog, supervisor: Supervisor) -> None:
+        self.log, self.supervisor = log, supervisor
+
+    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
+        self.log.open(columns, metadata)
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        self.log.write(row)
+
+    def close(self) -> None:
+        self.log.close({"faults": [f.to_json() for f in self.supervisor.faults]})
 
 
 def run_task(
@@ -165,7 +176,7 @@ def run_task(
 ) -> RunResult:
     """Run ``task`` on ``backend`` (``sim``, ``emulator`` or a robot file); see the module
     docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes;
-    ``hooks`` (the ROS 2 node) take inputs, change the reference and see every tick."""
+    ``hooks`` (the ROS 2 node) wrap the controller and see every row."""
     truss = task_truss(task)
     preflight(task, truss)
     the_plan = plan(task, truss)
@@ -173,27 +184,12 @@ def run_task(
     params = twin_params(task)
     scene = task_scene(task, truss, params)
     controller = _controller(task, the_plan, truss)
-    robot = make_backend(backend, scene, params, task.twin.seed, port)
     stop = stop or StopRequest()
-    supervisor = Supervisor(truss, task.supervisor.policy, task.supervisor.rejection_ticks)
-    twin = ScriptedTwin(robot)
     events = list(the_plan.events)
     faults = list(task.faults)
-    members = robot.member_names
-    period = CONTROL_PERIOD
-    columns = run_columns(controller, robot) + SUPERVISOR_COLUMNS
-    recorder = Recorder(columns, int(round(run_time / period)))
-    metadata = {"task": task.name, "backend": backend, "control_period": period}
-    recorder.open(columns, metadata)
     stream = _open_log(log, truss, task)
-    if stream is not None:
-        stream.open(columns, metadata)
-    template = controller.diagnostics_template()
     wall_start = time.perf_counter()
     last_progress = wall_start - PROGRESS_PERIOD  # the first tick shows the line
-    start = robot.time
-    t = 0.0
-    held = False
 
     def show(t: float) -> float:
         """The progress line: simulated and wall time; returns the wall clock."""
@@ -208,100 +204,72 @@ def run_task(
             )
         return now
 
-    def tripped(new: list[FaultEvent]) -> None:
-        for event in new:
-            if progress is not None:
-                print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
-            if on_fault is not None:
-                on_fault(event)
-            if stream is not None:
-                stream.publish(
-                    "/diagnostics",
-                    "diagnostic_msgs/msg/DiagnosticArray",
-                    event.time,
-                    supervisor_diagnostics(event),
-                )
+    def tripped(event: FaultEvent) -> None:
+        if progress is not None:
+            print(f"\nvtt run: fault {event.line()}", file=progress, flush=True)
+        if stream is not None:
+            diagnostics = supervisor_diagnostics(event)
+            stream.publish("/diagnostics", DIAGNOSTICS_TYPE, event.time, diagnostics)
+        if on_fault is not None:
+            on_fault(event)
 
+    supervisor = Supervisor(
+        truss, task.supervisor.policy, task.supervisor.rejection_ticks, on_fault=tripped
+    )
+    robot = make_backend(backend, scene, params, task.twin.seed, port)
+    twin = ScriptedTwin(robot)
+
+    def on_tick(t: float, observation: Observation, command: Command) -> bool:
+        """Scene events and scripted faults due by ``t`` [s], the progress line, a stop."""
+        nonlocal last_progress
+        while events and events[0].time <= t + 1e-9:
+            robot.scene.remove_object(events.pop(0).remove)
+        while faults and faults[0].at <= t + 1e-9:
+            fault = faults.pop(0)
+            twin.apply_fault(fault.kind, fault.member, t, fault.duration)
+        twin.update(t)
+        if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
+            last_progress = show(t)
+        return stop.requested
+
+    metadata = {"task": task.name, "backend": backend}
+    sinks: list[RowSink] = [_LogWithResult(stream, supervisor)] if stream is not None else []
+    if hooks is not None:
+        controller = hooks.controller(controller)
+        sinks.append(hooks)
+    start = robot.time
     try:
-        check_period(period, robot.timestep)
-        settings = controller.module_settings()
-        if settings.given():
-            robot.configure(settings)
-        for _ in range(int(round(run_time / period))):
-            if stop.requested:
-                break
-            t = robot.time - start
-            while events and events[0].time <= t + 1e-9:
-                twin.remove_object(events.pop(0).remove)
-            while faults and faults[0].at <= t + 1e-9:
-                fault = faults.pop(0)
-                twin.apply_fault(fault.kind, fault.member, t, fault.duration)
-            twin.update(t)
-            try:
-                observation = robot.read()
-            except ModuleTimeout as exc:
-                tripped([e for e in [supervisor.backend_failed(t, "module_timeout", exc)] if e])
-                break
-            holding = held or (hooks is not None and hooks.before_tick(t))
-            if holding:
-                command = _hold_command(members, template)
-            else:
-                reference = the_plan.reference(t)
-                if hooks is not None:
-                    reference = hooks.reference(t, reference)
-                command = controller.step(observation, reference, period)
-            new = supervisor.check(t, observation, None if holding else command)
-            if new:
-                tripped(new)
-                if not held:
-                    held = True
-                    robot.stop()
-                    command = _hold_command(members, template)
-            robot.write(command.members)
-            extra = {**robot.record(), "supervisor_held": held, "supervisor_faults": len(new)}
-            row = _row(t, observation, command, members, extra)
-            recorder.write(row)
-            if stream is not None:
-                stream.write(row)
-            if hooks is not None:
-                hooks.after_tick(t, row)
-            if held and supervisor.policy in ("stop", "abort"):
-                break
-            if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
-                last_progress = show(t)
-            try:
-                robot.advance(period)
-            except DivergenceError as exc:
-                tripped([e for e in [supervisor.backend_failed(t, "divergence", exc)] if e])
-                break
-            except (SimulationError, BackendError) as exc:
-                tripped([e for e in [supervisor.backend_failed(t, "backend_error", exc)] if e])
-                break
-        t = robot.time - start
+        recording = run(
+            controller,
+            robot,
+            the_plan.reference,
+            run_time,
+            CONTROL_PERIOD,
+            metadata,
+            on_tick,
+            sinks,
+            supervisor,
+        )
+        t = float(robot.time - start)
     finally:
-        try:
-            robot.stop()
-        finally:
-            robot.close()
-            faults_json = [f.to_json() for f in supervisor.faults]
-            recorder.metadata["faults"] = faults_json
-            recording = recorder.recording(members)
-            path = None
-            if stream is not None:
-                stream.close({"faults": faults_json})
-                path = stream.path
-            elif log is not None:
-                path = recording.save(log)
+        robot.close()
+    faults_json = [f.to_json() for f in supervisor.faults]
+    recording.metadata["faults"] = faults_json
+    path = None
+    if stream is not None:
+        path = stream.path
+    elif log is not None:
+        path = recording.save(log)
     show(t)
     if progress is not None:
         print(file=progress, flush=True)
     metrics = task_metrics(task, the_plan, truss, recording)
-    completed = not stop.requested and t >= run_time - 0.5 * period
+    completed = not stop.requested and t >= run_time - 0.5 * CONTROL_PERIOD
     return RunResult(
         task.name,
         backend,
         completed and not supervisor.faults,
-        round(float(t), 9),
+        round(t, 9),
         time.perf_counter() - wall_start,
         list(supervisor.faults),
         path,
@@ -337,7 +305,9 @@ def _open_log(log: str | Path | None, truss, task: Task) -> RunLog | None:
 
 
 def _rmse(values: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(np.square(values)))) if values.size else math.nan
+    """RMS of the finite values (ticks under pure length control have no force: NaN)."""
+    finite = values[np.isfinite(values)]
+    return float(np.sqrt(np.mean(np.square(finite)))) if finite.size else math.nan
 
 
 def task_metrics(task: Task, the_plan: Plan, truss, recording: Recording) -> dict[str, Any]:
@@ -370,7 +340,8 @@ def task_metrics(task: Task, the_plan: Plan, truss, recording: Recording) -> dic
             wanted = np.array([the_plan.grasp_force(float(x)) for x in t])
             out["rmse_force"] = _rmse((force - wanted)[mask])
         boxes = [o.name for o in task.scene.objects if not o.static]
-        if boxes and f"box_{boxes[0]}_position" in s and "true_node_positions" in s:
+        carried = isinstance(ref, GraspMotion)  # one object, held from the start of the motion
+        if carried and boxes and f"box_{boxes[0]}_position" in s and "true_node_positions" in s:
             true_mid = 0.5 * (s["true_node_positions"][:, a] + s["true_node_positions"][:, b])
             slip = np.linalg.norm(s[f"box_{boxes[0]}_position"] - true_mid, axis=1)
             out["max_slip"] = float(slip[mask].max())
