@@ -32,7 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("core", ("vtt.core",)),
     ("backends", ("vtt.sim", "vtt.backends", "vtt.firmware")),
     ("tasks & experiments", ("vtt.experiments", "vtt.tasks")),
-    ("interfaces", ("vtt.cli", "vtt.ros", "vtt.viewer", "vtt")),
+    ("interfaces", ("vtt.cli", "vtt.ros2", "vtt.viewer", "vtt")),
 )
 RANK = {name: k for k, (name, _) in enumerate(LAYERS)}
 
@@ -49,7 +49,7 @@ FACTORY = "vtt.experiments.backends"
 RESTRICTED = {
     "mujoco": ("vtt.sim",),
     "serial": ("vtt.backends.bridge",),
-    "cyclonedds": ("vtt.ros",),
+    "cyclonedds": ("vtt.ros2",),
     "matplotlib": ("vtt.experiments.plots",),
 }
 

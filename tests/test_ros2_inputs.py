@@ -5,9 +5,7 @@ from __future__ import annotations
 
 import math
 import os
-import re
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -165,16 +163,6 @@ def test_ros_domain_comes_from_the_option_then_the_environment(monkeypatch) -> N
     monkeypatch.setenv("ROS_DOMAIN_ID", "x")
     with pytest.raises(VttError, match="ROS_DOMAIN_ID"):
         ros_domain(None)
-
-
-def test_only_the_ros2_node_imports_cyclonedds() -> None:
-    src = Path(__file__).resolve().parents[1] / "src"
-    importers = sorted(
-        str(path.relative_to(src))
-        for path in src.rglob("*.py")
-        if re.search(r"^\s*(import|from)\s+cyclonedds\b", path.read_text(), re.MULTILINE)
-    )
-    assert importers == ["vtt/ros2/dds.py"]
 
 
 def test_a_publisher_leaving_is_not_taken_for_a_message() -> None:

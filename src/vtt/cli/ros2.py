@@ -25,9 +25,6 @@ def ros_domain(value: int | None) -> int:
 
 
 def cmd_ros2(args: argparse.Namespace) -> None:
-    from vtt.errors import require
-
-    require("cyclonedds", "ros2")
     from vtt.ros2.dds import Graph
     from vtt.ros2.node import NODE_NAME, Ros2Node
     from vtt.tasks.library import find_task
