@@ -18,7 +18,7 @@ from vtt.errors import VttError
 from vtt.ros2.inputs import InputRefused, Inputs
 from vtt.ros2.qos import DEFAULT
 from vtt.truss.library import configuration
-from vttmod.module import FREE_SPEED
+from vttmod.hardware import FREE_SPEED
 
 DT = 0.02
 

@@ -31,7 +31,7 @@ from vtt.truss.kinematics import lengths_from_positions, rigidity_matrix
 from vtt.truss.model import Truss
 from vtt.truss.rigidity import RANK_RTOL
 from vtt.truss.statics import NodeStatics, weight_vector
-from vttmod.module import FREE_SPEED
+from vttmod.hardware import FREE_SPEED
 
 #: A target's straight path is checked at this many points (ends included): a path
 #: across the workspace (~1 m) is checked every 5 cm, finer than any stroke is approached.
