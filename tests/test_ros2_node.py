@@ -26,6 +26,7 @@ import pytest
 cyclonedds = pytest.importorskip("cyclonedds")
 rosbags_typesys = pytest.importorskip("rosbags.typesys")
 
+# The imports below come after the importorskip calls on purpose (hence E402).
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication  # noqa: E402
 from cyclonedds.domain import DomainParticipant  # noqa: E402
 from cyclonedds.idl import make_idl_struct  # noqa: E402
@@ -37,7 +38,7 @@ from cyclonedds.topic import Topic  # noqa: E402
 from cyclonedds.util import duration  # noqa: E402
 
 from vtt.truss.library import configuration  # noqa: E402
-from vttmod.module import FREE_SPEED  # noqa: E402
+from vttmod.hardware import FREE_SPEED  # noqa: E402
 
 TYPESTORE = rosbags_typesys.get_typestore(rosbags_typesys.Stores.ROS2_JAZZY)
 Nodetype = rosbags_typesys.base.Nodetype
