@@ -16,8 +16,8 @@ EXIT_STOPPED = 130
 
 def cmd_run(args: argparse.Namespace, task=None, hooks=None) -> None:
     """Run ``args.task`` (or ``task``, already loaded) with the runner's ``hooks``."""
+    from vtt.session import StopRequest, print_summary, run_task
     from vtt.tasks.library import find_task
-    from vtt.tasks.session import StopRequest, print_summary, run_task
 
     task = task if task is not None else find_task(args.task)
     stop = StopRequest()
