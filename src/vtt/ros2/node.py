@@ -1,6 +1,6 @@
 """The host controller as a ROS 2 node: a task run whose topics are on DDS.
 
-:class:`Ros2Node` plugs into the task runner (:func:`vtt.tasks.session.run_task`,
+:class:`Ros2Node` plugs into the task runner (:func:`vtt.session.run_task`,
 as its hooks: a controller around the task's, and a row sink). Each control tick it
 
 1. takes what arrived on the subscriptions when the runner asks the controller for
