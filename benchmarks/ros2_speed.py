@@ -31,8 +31,8 @@ def main() -> None:
 
     from vtt.ros2.dds import Graph
     from vtt.ros2.node import Ros2Node
-    from vtt.tasks.library import find_task
     from vtt.session import run_task
+    from vtt.tasks.library import find_task
 
     task = find_task(args.task)
     plain = run_task(task, "sim", duration=args.duration)
