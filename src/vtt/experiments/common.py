@@ -24,7 +24,6 @@ and are the same for every experiment: no per-experiment tuning.
 from __future__ import annotations
 
 import importlib
-import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass, replace
@@ -36,6 +35,7 @@ from vtt.core.backend import Backend
 from vtt.core.recorder import Recording
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
+from vtt.files import load_file
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import MEMBER_FRICTION_COEFFICIENT, MEMBER_FRICTIONLOSS, TIMESTEP, Scene
 from vtt.truss.model import Truss
@@ -89,6 +89,21 @@ class JsonRecord:
 
 
 @dataclass(frozen=True)
+class TrialParams(JsonRecord):
+    """Base of an experiment's typed trial parameters (the ``PARAMS`` class of its module):
+    plain values, so a spec stays picklable and JSON-able."""
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> TrialParams:
+        """The parameters from their JSON form; unknown fields are refused, naming them."""
+        known = [f.name for f in fields(cls)]
+        unknown = sorted(set(data) - set(known))
+        if unknown:
+            raise ExperimentError(f"unknown {cls.__name__} fields {unknown}; valid: {known}")
+        return cls(**data)
+
+
+@dataclass(frozen=True)
 class TrialSpec(JsonRecord):
     """One trial: picklable, it crosses process boundaries.
 
@@ -98,14 +113,20 @@ class TrialSpec(JsonRecord):
             saved run's path under ``runs/<experiment>/``.
         controller: "paper", "decoupled", "vtt-plus", "length", or "" (no controller).
         seed: Seed of every random process of the trial (sensors, radio).
-        params: Experiment-specific settings (JSON-able: trajectory, target force, axis...).
+        params: The experiment's typed parameters (its module's ``PARAMS``: trajectory,
+            target force, axis...); given as a mapping, they are read into that class.
     """
 
     experiment: str
     name: str
     controller: str
     seed: int
-    params: Mapping[str, Any] = field(default_factory=dict)
+    params: Any = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.params, Mapping):
+            kind = experiment_module(self.experiment).PARAMS
+            object.__setattr__(self, "params", kind.from_json(self.params))
 
     @classmethod
     def from_json(cls, data: Mapping[str, Any]) -> TrialSpec:
@@ -326,10 +347,7 @@ def load_calibration(path: Path = CALIBRATION_FILE) -> dict[str, Any] | None:
     """The calibration record (``vtt calibrate``'s output), or None if there is none."""
     if not path.exists():
         return None
-    try:
-        return json.loads(path.read_text())
-    except (OSError, json.JSONDecodeError) as exc:
-        raise ExperimentError(f"cannot read the calibration {path}: {exc}") from exc
+    return load_file(path, ExperimentError, "calibration", fmt="json")
 
 
 def calibrated_params(path: Path = CALIBRATION_FILE) -> TwinParams:
