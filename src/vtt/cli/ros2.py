@@ -6,9 +6,12 @@ import argparse
 import math
 import os
 
-from vtt.cli.common import add_command
-from vtt.cli.run import cmd_run
+from vtt.cli.common import add_command, int_in
+from vtt.cli.run import add_run_arguments, cmd_run
 from vtt.errors import VttError
+
+#: Highest ROS domain id (ROS 2's limit: the DDS ports of higher ones overflow).
+MAX_DOMAIN = 232
 
 
 def ros_domain(value: int | None) -> int:
@@ -19,9 +22,12 @@ def ros_domain(value: int | None) -> int:
     if not text:
         return 0
     try:
-        return int(text)
+        domain = int(text)
     except ValueError:
-        raise VttError(f"ROS_DOMAIN_ID={text!r} is not a number (0..232)") from None
+        domain = -1
+    if not 0 <= domain <= MAX_DOMAIN:
+        raise VttError(f"ROS_DOMAIN_ID={text[:20]!r} is not a domain id (0..{MAX_DOMAIN})")
+    return domain
 
 
 def cmd_ros2(args: argparse.Namespace) -> None:
@@ -54,18 +60,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(
         sub, "ros2", cmd_ros2, "Run a task as a ROS 2 node over DDS (see docs/ros2.md)."
     )
-    p.add_argument("task", help="library task (see `vtt tasks`) or task file")
-    p.add_argument(
-        "--backend", default="sim", help="sim (default), emulator, or a robot file (ROBOT.yaml)"
-    )
-    p.add_argument("--port", help="serial port of the master (with a robot file)")
+    add_run_arguments(p)
     p.add_argument(
         "--speed",
         type=_speed,
         default=1.0,
         help="simulated seconds per wall second (default 1: real time; 'inf': unpaced)",
     )
-    p.add_argument("--domain", type=int, help="ROS domain id (default: ROS_DOMAIN_ID, else 0)")
-    p.add_argument("--duration", type=float, help="run this long [s] instead of the task's")
-    p.add_argument("--log", help="write the run's log to this file")
-    p.add_argument("--json", action="store_true", help="print one summary object last on stdout")
+    p.add_argument(
+        "--domain",
+        type=int_in(0, MAX_DOMAIN),
+        help="ROS domain id (default: ROS_DOMAIN_ID, else 0)",
+    )

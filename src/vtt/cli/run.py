@@ -52,6 +52,11 @@ def cmd_run(args: argparse.Namespace, task=None, hooks=None) -> None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "run", cmd_run, "Run a task (library name or file) under the supervisor.")
+    add_run_arguments(p)
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The task and the options of a run (`vtt run`, `vtt ros2`)."""
     p.add_argument("task", help="library task (see `vtt tasks`) or task file")
     p.add_argument(
         "--backend", default="sim", help="sim (default), emulator, or a robot file (ROBOT.yaml)"
