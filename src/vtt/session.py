@@ -21,7 +21,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TextIO
+from typing import Any, Protocol, TextIO
 
 import numpy as np
 
@@ -31,7 +31,7 @@ from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
 from vtt.core.recorder import Column, Recording, RowSink
 from vtt.core.runlog import LogLayout, RunLog
-from vtt.core.runner import run
+from vtt.core.runner import Controller, run
 from vtt.core.signals import Command, Observation
 from vtt.core.supervisor import FaultEvent, Supervisor
 from vtt.experiments.backends import BACKENDS, BackendFactory
@@ -68,6 +68,16 @@ class StopRequest:
 
     def __call__(self, reason: str) -> None:
         self.requested, self.reason = True, reason
+
+
+class RunHooks(RowSink, Protocol):
+    """Outside inputs and outputs of a run (the ROS 2 node): it stands between the task's
+    controller and the runner (to change the reference, or hold every module), and gets
+    every row as a sink."""
+
+    def controller(self, inner: Controller) -> Controller:
+        """The controller the runner drives, around the task's ``inner`` one."""
+        ...
 
 
 @dataclass
@@ -173,10 +183,12 @@ def run_task(
     progress: TextIO | None = None,
     on_fault: Callable[[FaultEvent], None] | None = None,
     sinks: Sequence[RowSink] = (),
+    hooks: RunHooks | None = None,
 ) -> RunResult:
     """Run ``task`` on ``backend`` (``sim``, ``emulator`` or a robot file); see the module
     docstring. ``duration`` [s] overrides the task's; ``log`` is where the recording goes;
-    ``sinks`` get every row as it is recorded (a live viewer)."""
+    ``sinks`` get every row as it is recorded (a live viewer); ``hooks`` (the ROS 2 node)
+    wrap the controller and see every row."""
     truss = task_truss(task)
     preflight(task, truss)
     the_plan = plan(task, truss)
@@ -236,6 +248,9 @@ def run_task(
     outputs: list[RowSink] = list(sinks)
     if stream is not None:
         outputs.append(_LogWithResult(stream, supervisor))
+    if hooks is not None:
+        controller = hooks.controller(controller)
+        outputs.append(hooks)
     start = robot.time
     try:
         check_start(task, truss, robot.read())

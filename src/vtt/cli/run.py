@@ -55,11 +55,12 @@ def serve_on(viewer: TrussViewer) -> None:
         viewer.close()
 
 
-def cmd_run(args: argparse.Namespace) -> None:
+def cmd_run(args: argparse.Namespace, task=None, hooks=None) -> None:
+    """Run ``args.task`` (or ``task``, already loaded) with the runner's ``hooks``."""
     from vtt.session import StopRequest, print_summary, run_task
     from vtt.tasks.library import find_task
 
-    task = find_task(args.task)
+    task = task if task is not None else find_task(args.task)
     stop = StopRequest()
     viewer, sinks = None, []
     if args.view:
@@ -80,6 +81,7 @@ def cmd_run(args: argparse.Namespace) -> None:
             stop=stop,
             progress=sys.stderr,
             sinks=sinks,
+            hooks=hooks,
         )
     except BaseException:
         if viewer is not None:
@@ -99,6 +101,11 @@ def cmd_run(args: argparse.Namespace) -> None:
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = add_command(sub, "run", cmd_run, "Run a task (library name or file) under the supervisor.")
+    add_run_arguments(p)
+
+
+def add_run_arguments(p: argparse.ArgumentParser) -> None:
+    """The task and the options of a run (`vtt run`, `vtt ros2`)."""
     p.add_argument("task", help="library task (see `vtt tasks`) or task file")
     p.add_argument(
         "--backend", default="sim", help="sim (default), emulator, or a robot file (ROBOT.yaml)"

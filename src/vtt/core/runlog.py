@@ -161,78 +161,31 @@ def _string_encoder(value: Any) -> bytes:
     return cdr.encode("std_msgs/msg/String", {"data": str(value)})
 
 
-class RunLog:
-    """Stream a run into an MCAP log: a :class:`~vtt.core.recorder.RowSink` of the runner.
+class RobotTopics:
+    """The robot as ROS 2 topics, one :meth:`topics` call per control tick.
 
-    :meth:`open` (the columns, declared before the first tick, and the run's
-    metadata) writes the header, the metadata records and a channel per column;
-    :meth:`write` logs one tick's row; :meth:`close` finishes the file. Pass it to
-    :func:`vtt.core.runner.run` in ``sinks``, or drive it by hand.
+    Builds the messages of the module docstring (member states, tf, node vectors,
+    diagnostics, markers) from a tick's recorder columns and hands each to
+    :meth:`publish`: the MCAP log writes them to its file (:class:`RunLog`), the
+    ROS 2 node to DDS. One composition of the topics for both.
 
     Args:
-        path: The ``.mcap`` file to write (replaced if it exists).
         layout: Names and shape of the robot.
-        chunk_seconds: Longest span of data a chunk holds, the most a kill loses [s].
     """
 
-    def __init__(
-        self, path: str | Path, layout: LogLayout, chunk_seconds: float = CHUNK_SECONDS
-    ) -> None:
-        self.path = Path(path)
+    def __init__(self, layout: LogLayout) -> None:
         self.layout = layout
-        self._chunk_seconds = chunk_seconds
-        self._stream: BinaryIO | None = None
-        self._channels: dict[str, int] = {}
-        self._signals: dict[str, _SignalChannel] = {}
         self._previous: tuple[float, np.ndarray] | None = None
         self._last_markers = -math.inf
         self._last_diagnostics = -math.inf
         self._last_status: tuple[tuple[int, ...], tuple[int, ...]] | None = None
-        self.ticks = 0
-        self.closed = False
 
-    # --- the sink --------------------------------------------------------------------------
-    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
-        """Start the file: the layout, the run's metadata, the columns and their channels."""
-        if self._stream is not None:
-            raise LogFileError(f"{self.path}: the log is already open")
-        names = [c.name for c in columns]
-        if "time" not in names:
-            raise LogFileError(f"{self.path}: the columns need 'time'; got {names}")
-        for column in columns:
-            if column.dtype == "str" and column.shape != ():
-                raise LogFileError(
-                    f"{self.path}: column '{column.name}': a text column must be a scalar per "
-                    f"tick, got shape {column.shape}"
-                )
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._stream = self.path.open("wb")
-        self._writer = McapWriter(self._stream, chunk_seconds=self._chunk_seconds)
-        self._writer.add_metadata(LAYOUT_RECORD, _json(asdict(self.layout)))
-        self._writer.add_metadata(RUN_RECORD, _json(metadata))
-        self._writer.add_metadata(
-            COLUMNS_RECORD, _json({"columns": [c.to_json() for c in columns]})
-        )
-        for column in columns:
-            self._signals[column.name] = self._signal_channel(column)
+    def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
+        """Send one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
+        raise NotImplementedError
 
-    def write(self, row: Mapping[str, Any]) -> None:
-        """Log one control tick: ``row`` has a value for every declared column."""
-        if self._stream is None or self.closed:
-            raise LogFileError(f"{self.path}: write() before open() or after close()")
-        if row.keys() != self._signals.keys():
-            missing = sorted(self._signals.keys() - row.keys())
-            extra = sorted(row.keys() - self._signals.keys())
-            raise LogFileError(
-                f"{self.path}: tick {self.ticks}: missing columns {missing}, "
-                f"undeclared columns {extra}"
-            )
-        t = float(row["time"])
-        if not t >= 0:
-            raise LogFileError(f"{self.path}: tick {self.ticks}: time must be >= 0 s, got {t}")
-        log_time = round(t * 1e9)
-        for name, signal in self._signals.items():
-            self._writer.write(signal.channel, log_time, signal.encode(row[name]))
+    def topics(self, t: float, row: Mapping[str, Any]) -> None:
+        """Publish the topics of one tick at time ``t`` [s]; ``row`` maps columns to values."""
         header = {"stamp": _stamp(t), "frame_id": self.layout.frame}
         if "length" in row and "force" in row:
             self._member_states(t, header, row)
@@ -253,78 +206,8 @@ class RunLog:
         if placed and "force" in row and t - self._last_markers >= MARKER_PERIOD - 1e-9:
             self._markers(t, header, positions, row["force"])
             self._last_markers = t
-        self.ticks += 1
 
-    def close(self, result: Mapping[str, Any] | None = None) -> None:
-        """Finish the file (summary, index, footer), with the run's ``result`` metadata."""
-        if self.closed or self._stream is None:
-            self.closed = True
-            return
-        self.closed = True
-        try:
-            if result is not None:
-                self._writer.add_metadata(RESULT_RECORD, _json(result))
-            self._writer.finish()
-        finally:
-            self._stream.close()
-
-    def __enter__(self) -> RunLog:
-        return self
-
-    def __exit__(
-        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
-    ) -> None:
-        self.close()
-
-    # --- topics ----------------------------------------------------------------------------
-    def _channel(
-        self, topic: str, type_name: str, metadata: Mapping[str, str] | None = None
-    ) -> int:
-        if topic not in self._channels:
-            schema = self._writer.add_schema(type_name, "ros2msg", schema_text(type_name).encode())
-            self._channels[topic] = self._writer.add_channel(topic, schema, "cdr", metadata)
-        return self._channels[topic]
-
-    def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
-        """Write one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
-        self._writer.write(
-            self._channel(topic, type_name), round(t * 1e9), cdr.encode(type_name, message)
-        )
-
-    def _signal_channel(self, column: Column) -> _SignalChannel:
-        metadata = {
-            "column": column.name,
-            "dtype": column.dtype,
-            "shape": json.dumps(list(column.shape)),
-            "unit": column.unit,
-            "description": column.description,
-        }
-        topic = SIGNAL_PREFIX + column.name
-        if column.dtype == "str":
-            channel = self._channel(topic, "std_msgs/msg/String", metadata)
-            return _SignalChannel(channel, column, _string_encoder)
-        channel = self._channel(topic, "std_msgs/msg/Float64MultiArray", metadata)
-        dims = [
-            {"label": f"axis{i}", "size": size, "stride": int(np.prod(column.shape[i:]))}
-            for i, size in enumerate(column.shape)
-        ]
-        fast = cdr.tail_sequence_encoder(
-            "std_msgs/msg/Float64MultiArray", {"layout": {"dim": dims, "data_offset": 0}}
-        )
-        path, name, shape, exact = self.path, column.name, column.shape, column.dtype == "int64"
-
-        def encode_numbers(value: Any) -> bytes:
-            array = np.asarray(value, dtype=np.float64)
-            if array.shape != shape:
-                raise LogFileError(
-                    f"{path}: column '{name}' expects shape {shape}, got {array.shape}"
-                )
-            if exact and array.size and np.abs(array).max() >= _EXACT_INT:
-                raise LogFileError(f"{path}: column '{name}' holds integers beyond 2**53")
-            return fast(array)
-
-        return _SignalChannel(channel, column, encode_numbers)
-
+    # --- the topics ------------------------------------------------------------------------
     def _member_states(self, t: float, header: dict[str, Any], row: Mapping[str, Any]) -> None:
         length = np.asarray(row["length"], dtype=float)
         if self._previous is not None and t > self._previous[0]:
@@ -433,6 +316,148 @@ class RunLog:
             t,
             {"markers": [members, nodes, *labels]},
         )
+
+
+class RunLog(RobotTopics):
+    """Stream a run into an MCAP log: a :class:`~vtt.core.recorder.RowSink` of the runner.
+
+    :meth:`open` (the columns, declared before the first tick, and the run's
+    metadata) writes the header, the metadata records and a channel per column;
+    :meth:`write` logs one tick's row; :meth:`close` finishes the file. Pass it to
+    :func:`vtt.core.runner.run` in ``sinks``, or drive it by hand.
+
+    Args:
+        path: The ``.mcap`` file to write (replaced if it exists).
+        layout: Names and shape of the robot.
+        chunk_seconds: Longest span of data a chunk holds, the most a kill loses [s].
+    """
+
+    def __init__(
+        self, path: str | Path, layout: LogLayout, chunk_seconds: float = CHUNK_SECONDS
+    ) -> None:
+        super().__init__(layout)
+        self.path = Path(path)
+        self._chunk_seconds = chunk_seconds
+        self._stream: BinaryIO | None = None
+        self._channels: dict[str, int] = {}
+        self._signals: dict[str, _SignalChannel] = {}
+        self.ticks = 0
+        self.closed = False
+
+    # --- the sink --------------------------------------------------------------------------
+    def open(self, columns: Sequence[Column], metadata: Mapping[str, Any]) -> None:
+        """Start the file: the layout, the run's metadata, the columns and their channels."""
+        if self._stream is not None:
+            raise LogFileError(f"{self.path}: the log is already open")
+        names = [c.name for c in columns]
+        if "time" not in names:
+            raise LogFileError(f"{self.path}: the columns need 'time'; got {names}")
+        for column in columns:
+            if column.dtype == "str" and column.shape != ():
+                raise LogFileError(
+                    f"{self.path}: column '{column.name}': a text column must be a scalar per "
+                    f"tick, got shape {column.shape}"
+                )
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._stream = self.path.open("wb")
+        self._writer = McapWriter(self._stream, chunk_seconds=self._chunk_seconds)
+        self._writer.add_metadata(LAYOUT_RECORD, _json(asdict(self.layout)))
+        self._writer.add_metadata(RUN_RECORD, _json(metadata))
+        self._writer.add_metadata(
+            COLUMNS_RECORD, _json({"columns": [c.to_json() for c in columns]})
+        )
+        for column in columns:
+            self._signals[column.name] = self._signal_channel(column)
+
+    def write(self, row: Mapping[str, Any]) -> None:
+        """Log one control tick: ``row`` has a value for every declared column."""
+        if self._stream is None or self.closed:
+            raise LogFileError(f"{self.path}: write() before open() or after close()")
+        if row.keys() != self._signals.keys():
+            missing = sorted(self._signals.keys() - row.keys())
+            extra = sorted(row.keys() - self._signals.keys())
+            raise LogFileError(
+                f"{self.path}: tick {self.ticks}: missing columns {missing}, "
+                f"undeclared columns {extra}"
+            )
+        t = float(row["time"])
+        if not t >= 0:
+            raise LogFileError(f"{self.path}: tick {self.ticks}: time must be >= 0 s, got {t}")
+        log_time = round(t * 1e9)
+        for name, signal in self._signals.items():
+            self._writer.write(signal.channel, log_time, signal.encode(row[name]))
+        self.topics(t, row)
+        self.ticks += 1
+
+    def close(self, result: Mapping[str, Any] | None = None) -> None:
+        """Finish the file (summary, index, footer), with the run's ``result`` metadata."""
+        if self.closed or self._stream is None:
+            self.closed = True
+            return
+        self.closed = True
+        try:
+            if result is not None:
+                self._writer.add_metadata(RESULT_RECORD, _json(result))
+            self._writer.finish()
+        finally:
+            self._stream.close()
+
+    def __enter__(self) -> RunLog:
+        return self
+
+    def __exit__(
+        self, kind: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()
+
+    # --- the MCAP channels -----------------------------------------------------------------
+    def _channel(
+        self, topic: str, type_name: str, metadata: Mapping[str, str] | None = None
+    ) -> int:
+        if topic not in self._channels:
+            schema = self._writer.add_schema(type_name, "ros2msg", schema_text(type_name).encode())
+            self._channels[topic] = self._writer.add_channel(topic, schema, "cdr", metadata)
+        return self._channels[topic]
+
+    def publish(self, topic: str, type_name: str, t: float, message: Mapping[str, Any]) -> None:
+        """Write one ``type_name`` message on ``topic`` at backend time ``t`` [s]."""
+        self._writer.write(
+            self._channel(topic, type_name), round(t * 1e9), cdr.encode(type_name, message)
+        )
+
+    def _signal_channel(self, column: Column) -> _SignalChannel:
+        metadata = {
+            "column": column.name,
+            "dtype": column.dtype,
+            "shape": json.dumps(list(column.shape)),
+            "unit": column.unit,
+            "description": column.description,
+        }
+        topic = SIGNAL_PREFIX + column.name
+        if column.dtype == "str":
+            channel = self._channel(topic, "std_msgs/msg/String", metadata)
+            return _SignalChannel(channel, column, _string_encoder)
+        channel = self._channel(topic, "std_msgs/msg/Float64MultiArray", metadata)
+        dims = [
+            {"label": f"axis{i}", "size": size, "stride": int(np.prod(column.shape[i:]))}
+            for i, size in enumerate(column.shape)
+        ]
+        fast = cdr.tail_sequence_encoder(
+            "std_msgs/msg/Float64MultiArray", {"layout": {"dim": dims, "data_offset": 0}}
+        )
+        path, name, shape, exact = self.path, column.name, column.shape, column.dtype == "int64"
+
+        def encode_numbers(value: Any) -> bytes:
+            array = np.asarray(value, dtype=np.float64)
+            if array.shape != shape:
+                raise LogFileError(
+                    f"{path}: column '{name}' expects shape {shape}, got {array.shape}"
+                )
+            if exact and array.size and np.abs(array).max() >= _EXACT_INT:
+                raise LogFileError(f"{path}: column '{name}' holds integers beyond 2**53")
+            return fast(array)
+
+        return _SignalChannel(channel, column, encode_numbers)
 
 
 def _marker(
