@@ -16,7 +16,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from vtt.errors import MechanismError, TrussError
+from vtt.errors import MechanismError, TrussError, shorten
 from vtt.truss.kinematics import (
     _positions,
     cached_for_truss,
@@ -416,10 +416,10 @@ def solve_statics(
         unbalanced = np.where(truss.fixed, 0.0, F)
         k, axis = np.unravel_index(int(np.argmax(np.abs(unbalanced))), unbalanced.shape)
         raise MechanismError(
-            f"the load on '{truss.name}' cannot be balanced: {residual:.3g} N stays unbalanced "
-            f"(largest {unbalanced[k, axis]:+.3g} N on node '{truss.node_names[k]}' along "
-            f"{'xyz'[axis]}); the truss has {mechanisms} mechanism mode(s) that the load "
-            "excites: add members or supports, or run rigidity_analysis() to see them"
+            f"{shorten(truss.name, 40)} is a mechanism under its load: {residual:.3g} N "
+            f"unbalanced, largest {unbalanced[k, axis]:+.3g} N on node "
+            f"{shorten(truss.node_names[k], 30)} along {'xyz'[axis]} ({mechanisms} mechanism "
+            "mode(s)); add members or supports (rigidity_analysis() shows them)"
         )
     reactions = {
         truss.node_names[k]: np.where(truss.fixed[k], -F[k], 0.0)
