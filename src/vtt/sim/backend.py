@@ -66,7 +66,7 @@ from vtt.sim.stability import DivergenceMonitor, check_timestep
 from vttmod.member_loop import DEAD_ZONE_PWM, LOOP_PERIOD_S, LOOP_SIZE
 from vttmod.modes import MODE_HOLD, STATUS_FAULTS
 from vttmod.module import MODULE_SIZE, REPORT_FIELDS, MemberModule, ModuleConfig, module_report
-from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state
+from vttmod.protocol import HEADER_SIZE, TAG_SIZE, encode_command, encode_state, wire_float
 
 #: Bytes on the air of one state frame (the wire protocol's own encoding), for airtime.
 STATE_FRAME_BYTES = HEADER_SIZE + len(encode_state(0, 0.0, 0.0, 0, 0, 0, 0)) + TAG_SIZE
@@ -440,7 +440,11 @@ class SimBackend(Backend):
         members = None if len(commands) == len(index) else sorted(index[n] for n in commands)
         targets = range(len(index)) if members is None else members
         names = self.plant.member_names
-        messages = np.array([commands[names[i]].wire() for i in targets], dtype=float)
+        wires = [commands[names[i]].wire() for i in targets]
+        messages = np.array(wires)
+        if messages.dtype.kind not in "fi":  # a set point no float32 field carries as it is
+            messages = np.array([[m, wire_float(s), wire_float(r)] for m, s, r in wires])
+        messages = messages.astype(float, copy=False)
         if self._down is None:
             chosen = np.array(targets, dtype=np.int64)
             self._command_modules(self._twin, chosen, messages.reshape(-1, 3))
