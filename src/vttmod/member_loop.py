@@ -73,9 +73,11 @@ FORCE_KI = 0.05
 #: is identified on the bench (the simulator's actuator model owns its own estimate).
 DEAD_ZONE_PWM = 0.0
 
-#: Force error band around zero in which no dead-zone compensation is added [N]:
-#: a few load-cell noise amplitudes, so the compensation does not chatter at rest.
-DEAD_ZONE_BAND_N = 1.0
+#: Force error band around zero in which no dead-zone compensation is added and the
+#: compensated loop's integrator rests [N]: six load-cell noise amplitudes (0.05 N),
+#: so the compensation does not chatter at rest. Wider, the band itself is the hold
+#: error (1 N per member left a 10 N node hold short by 2-3 N).
+DEAD_ZONE_BAND_N = 0.3
 
 #: Length loop proportional gain [PWM per m]. With an estimated top speed of about
 #: 5 cm/s at full PWM (118 RPM gear motor), 100 /m gives a loop time constant of
@@ -141,15 +143,19 @@ def clamp(value, lo, hi):
 
 
 def dead_zone_compensation(demand, error, dead_zone_pwm, band):
-    """Shift a nonzero ``demand`` [PWM] away from zero by the break-away PWM.
+    """Shift a ``demand`` [PWM] that agrees with the ``error`` away from zero by the
+    break-away PWM.
 
-    Rule: if ``dead_zone_pwm > 0`` and ``|error| > band`` and ``demand != 0``,
-    return ``demand + sign(demand) * dead_zone_pwm``, else ``demand`` unchanged.
-    The shift follows the demand (the direction the loop asks to move), not the
-    error; inside the band the motor is left in its dead zone so it rests
-    without chatter.
+    Rule: if ``dead_zone_pwm > 0`` and ``|error| > band`` and ``demand`` has the
+    sign of ``error``, return ``demand + sign(demand) * dead_zone_pwm``, else
+    ``demand`` unchanged. Inside the band the motor is left in its dead zone so it
+    rests without chatter. A demand against the error (an integrator still wound
+    up from a ramp, after the force has passed its set point) is not shifted: the
+    drive is self-locking, so a demand below the break-away holds, and shifting it
+    would drive the force further past the set point, by a whole break-away step
+    per loop period, until the proportional term outweighs the integrator.
     """
-    if dead_zone_pwm > 0.0 and demand != 0.0 and abs(error) > band:
+    if dead_zone_pwm > 0.0 and demand * error > 0.0 and abs(error) > band:
         return demand + math.copysign(dead_zone_pwm, demand)
     return demand
 
@@ -188,7 +194,11 @@ def pi_step(i_term, error, dt, kp, ki, lo, hi, pwm_max=1.0, dead_zone_pwm=0.0, d
         and the unclamped demand (to report saturation).
     """
     p_term = kp * error
-    if dt > 0.0 and dt <= INF:
+    # With dead-zone compensation the integrator does not carry the output through
+    # the dead zone (the shift does), so inside the band it rests: creeping up to the
+    # break-away there would fire a break-away step the band is meant to spare.
+    resting = dead_zone_pwm > 0.0 and abs(error) <= dead_zone_band
+    if dt > 0.0 and dt <= INF and not resting:
         candidate = i_term + ki * error * min(dt, DT_MAX_S)
         if candidate > hi:  # integrate up to the limit, never beyond (nor pull an old term in)
             i_term = min(candidate, max(i_term, hi))
@@ -210,7 +220,7 @@ def bumpless_i_term(u_last, error, kp, pwm_max, dead_zone_pwm=0.0, dead_zone_ban
     than full scale the other way, and the output follows it).
     """
     target = u_last
-    if dead_zone_pwm > 0.0 and abs(error) > dead_zone_band and u_last != 0.0:
+    if dead_zone_pwm > 0.0 and abs(error) > dead_zone_band and u_last * error > 0.0:
         if abs(u_last) > dead_zone_pwm:
             target = u_last - math.copysign(dead_zone_pwm, u_last)
         else:

@@ -228,7 +228,8 @@ def test_length_loop_converges_to_one_count_through_the_dead_zone_and_stops():
 def test_dead_zone_compensation_rule():
     assert dead_zone_compensation(0.05, 5.0, 0.2, 1.0) == 0.25
     assert dead_zone_compensation(-0.05, -5.0, 0.2, 1.0) == -0.25
-    assert dead_zone_compensation(0.05, -5.0, 0.2, 1.0) == 0.25  # follows the demand
+    assert dead_zone_compensation(0.05, -5.0, 0.2, 1.0) == 0.05  # never against the error
+    assert dead_zone_compensation(-0.05, 5.0, 0.2, 1.0) == -0.05
     assert dead_zone_compensation(0.005, 0.5, 0.2, 1.0) == 0.005  # inside the band
     assert dead_zone_compensation(0.0, 5.0, 0.2, 1.0) == 0.0
     assert dead_zone_compensation(0.05, 5.0, 0.0, 1.0) == 0.05  # disabled
@@ -244,6 +245,23 @@ def test_dead_zone_compensation_shifts_the_force_loop_output():
         u_shifted = shifted.step(T, force, 1.0)
         assert near(u_plain, 0.01 * (50.0 - force))
         assert near(u_shifted, u_plain + extra), (force, u_plain, u_shifted)
+
+
+def test_compensated_force_loop_rests_inside_the_band_and_stops_past_the_set_point():
+    loop = MemberLoop(force_kp=0.01, force_ki=0.05, dead_zone_pwm=0.2, dead_zone_band=1.0)
+    loop.set_mode(MODE_FORCE, 20.0)
+    for _ in range(100):  # 1 s at 5 N short of the set point: the integrator winds up
+        loop.step(T, 15.0, 1.0)
+    wound = loop.i_term
+    # bumpless from HOLD (output 0), then 99 integration steps
+    assert near(wound, -0.01 * 5.0 + 0.05 * 5.0 * 99 * T)
+    for _ in range(500):  # 5 s inside the band: the integrator keeps its term
+        assert loop.step(T, 19.5, 1.0) == 0.01 * 0.5 + wound
+    assert loop.i_term == wound
+    # 3 N past the set point, the wound-up term still outweighs k_P e: the output
+    # stays below the break-away (the self-locking drive holds), not shifted onwards.
+    u = loop.step(T, 23.0, 1.0)
+    assert 0.0 < u == 0.01 * -3.0 + loop.i_term < 0.2
 
 
 def test_rejected_set_points_keep_the_last_valid_one():
