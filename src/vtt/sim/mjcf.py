@@ -25,6 +25,7 @@ The model (MuJoCo 4):
   boxes and ground 1 / 3), never with each other. Contacts have condim 4 (sliding and
   torsional friction) on elliptic cones, so a two-node grasp holds a cube by friction.
   MuJoCo takes the larger friction of the two geoms, so a padded box's friction wins.
+  The no-slip post-solver (:data:`NOSLIP_ITERATIONS`) keeps a held object from creeping.
 - A load cell is a ``connect`` equality between its node and the world.
 - Options: ``implicitfast`` integrator, so member damping (and contact damping) is
   integrated implicitly; the member stiffness stays explicit, whence the timestep bound
@@ -61,6 +62,13 @@ UNBOUNDED_LENGTH = 1.0e3
 #: softer contact would swallow the grasp. MuJoCo keeps it >= 2 timesteps (refsafe).
 CONSTRAINT_TIMECONST = 0.005
 
+#: Iterations of MuJoCo's no-slip post-solver [-]. Soft contacts let a held object
+#: creep: the constraint solver's regularisation admits a small sliding velocity at
+#: any tangential load, far inside the friction cone, and over a minute's carry the
+#: 20 cm cube crept 1.6-3.3 cm down a 60 N grasp whose friction margin is 6. The
+#: no-slip pass solves the friction forces again without that softness.
+NOSLIP_ITERATIONS = 5
+
 #: Offscreen framebuffer [px], large enough for the pictures of vtt.sim.render.
 OFFSCREEN_SIZE = (1280, 960)
 
@@ -91,6 +99,7 @@ def build_mjcf(scene: Scene) -> str:
         integrator="implicitfast",
         cone="elliptic",
         impratio="10",
+        noslip_iterations=str(NOSLIP_ITERATIONS),
         gravity=_fmt(0.0, 0.0, -GRAVITY),
     )
     visual = ET.SubElement(root, "visual")
