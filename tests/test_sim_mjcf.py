@@ -188,6 +188,32 @@ def test_two_node_grasp_holds_the_cube_by_friction():
     assert data.contact[0].friction[0] == pytest.approx(PAD_FRICTION)
 
 
+def _creep(scene, seconds):
+    """How far [m] the held cube slides relative to its grasp nodes in ``seconds``."""
+    model, data, index = started(scene)
+    _preload_grasp(scene, index, data, squeeze=30.0)
+    mujoco.mj_step(model, data, 2000)  # settled
+    nodes = [scene.truss.node_index(n) for n in ("n3", "n7")]
+
+    def offset():
+        middle = index.node_positions(data)[nodes].mean(axis=0)
+        return data.xpos[index.box_bodies["cube"]] - middle
+
+    before = offset()
+    mujoco.mj_step(model, data, round(seconds / model.opt.timestep))
+    return float(np.linalg.norm(offset() - before))
+
+
+def test_a_held_cube_does_not_creep_down_its_grasp(monkeypatch):
+    # Friction margin 6 (9.1 N of weight, 2 x 30 N x 1.0 of friction): Coulomb
+    # friction holds it still. Soft friction (impratio 10) lets it slide anyway.
+    scene = S.grasp_scene(ground=None)
+    held = _creep(scene, 10.0)
+    monkeypatch.setattr(mjcf, "IMPRATIO", 10.0)
+    soft = _creep(scene, 10.0)
+    assert held < 3e-4 and 5 * held < soft  # creep falls as 1 / impratio
+
+
 def test_cube_falls_when_nothing_squeezes_it():
     loose = Box("cube", (0.18, 0.18, 0.18), 0.931, (0.0, 0.0, S.GRASP_HEIGHT), friction=1.0)
     scene = Scene(S.double_tetrahedron(), ground=None, boxes=(loose,))

@@ -25,7 +25,8 @@ The model (MuJoCo 4):
   boxes and ground 1 / 3), never with each other. Contacts have condim 4 (sliding and
   torsional friction) on elliptic cones, so a two-node grasp holds a cube by friction.
   MuJoCo takes the larger friction of the two geoms, so a padded box's friction wins.
-  The no-slip post-solver (:data:`NOSLIP_ITERATIONS`) keeps a held object from creeping.
+  Friction is stiffer than the normal direction (:data:`IMPRATIO`), so a held object does
+  not creep.
 - A load cell is a ``connect`` equality between its node and the world.
 - Options: ``implicitfast`` integrator, so member damping (and contact damping) is
   integrated implicitly; the member stiffness stays explicit, whence the timestep bound
@@ -62,12 +63,14 @@ UNBOUNDED_LENGTH = 1.0e3
 #: softer contact would swallow the grasp. MuJoCo keeps it >= 2 timesteps (refsafe).
 CONSTRAINT_TIMECONST = 0.005
 
-#: Iterations of MuJoCo's no-slip post-solver [-]. Soft contacts let a held object
-#: creep: the constraint solver's regularisation admits a small sliding velocity at
-#: any tangential load, far inside the friction cone, and over a minute's carry the
-#: 20 cm cube crept 1.6-3.3 cm down a 60 N grasp whose friction margin is 6. The
-#: no-slip pass solves the friction forces again without that softness.
-NOSLIP_ITERATIONS = 5
+#: Ratio of the contacts' frictional to normal impedance [-] (MuJoCo's ``impratio``,
+#: elliptic cones). Soft friction lets a held object creep: the solver's
+#: regularisation admits a sliding velocity at any tangential load, far inside the
+#: cone, and at 10 the 20 cm cube crept 1.6-3.3 cm down a 60 N grasp whose friction
+#: margin is 6 over a minute's carry; at 100 the x line's slip is 2.2 mm (1000: 1.3 mm,
+#: the pads' own compliance, at a third more solver time). MuJoCo's no-slip
+#: post-solver would also stop it, but it hardens the members' friction loss too.
+IMPRATIO = 100.0
 
 #: Offscreen framebuffer [px], large enough for the pictures of vtt.sim.render.
 OFFSCREEN_SIZE = (1280, 960)
@@ -98,8 +101,7 @@ def build_mjcf(scene: Scene) -> str:
         timestep=_fmt(scene.timestep),
         integrator="implicitfast",
         cone="elliptic",
-        impratio="10",
-        noslip_iterations=str(NOSLIP_ITERATIONS),
+        impratio=_fmt(IMPRATIO),
         gravity=_fmt(0.0, 0.0, -GRAVITY),
     )
     visual = ET.SubElement(root, "visual")
