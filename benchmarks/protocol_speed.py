@@ -6,13 +6,16 @@ replay checks and session bindings are included), and the serial link's
 encode and streaming decode of the state frame wrapped for the master.
 A 100 Hz control rate with 12 modules needs 100 command frames/s and 1200
 state frames/s. Also prints each frame's estimated airtime and the share of
-the channel it takes at 1 Mbit/s (ESP-NOW's default rate).
+the channel it takes at 1 Mbit/s (ESP-NOW's default rate), and the channel load of
+12 modules' state reports and the command frames at each PHY rate ESP-NOW can be set
+to, per report rate.
 
     PYTHONPATH=src python benchmarks/protocol_speed.py [--json] [--seconds 0.5]
 """
 
 import argparse
 import json
+import math
 import time
 
 from vttmod import protocol as p
@@ -24,21 +27,47 @@ MODULES = 12
 KEY = b"benchmark key, 32 bytes long...."
 MAC = b"\x24\x0a\xc4\x00\x00\x01"
 
-# 802.11b at 1 Mbit/s (estimate from the standard's timings): DIFS 50 us, mean
-# backoff 15.5 slots of 20 us, long PLCP preamble+header 192 us, 43 bytes of
-# MAC header, ESP-NOW vendor element and FCS, 8 us per byte; unicast adds SIFS
-# 10 us and a 14-byte ACK (192 + 112 us). A 250-byte unicast then takes 3.2 ms,
-# which matches the ~3 ms per frame measured for ESP-NOW.
-_ACCESS_US = 50.0 + 15.5 * 20.0
-_PREAMBLE_US = 192.0
+# Channel time of one ESP-NOW frame (estimates from the 802.11 timings, collisions left
+# out). DSSS/CCK (802.11b): DIFS 50 us, mean back-off 15.5 slots of 20 us, long PLCP
+# preamble+header 192 us; unicast adds SIFS 10 us and a 14-byte ACK at the basic rate
+# (1 Mbit/s, 2 for the CCK rates). OFDM (802.11g): DIFS 28 us, mean back-off 7.5 slots
+# of 9 us, 20 us preamble+header, 4 us symbols carrying 16 service + 6 tail bits with
+# the frame, SIFS 16 us and the ACK at up to 24 Mbit/s. Every frame carries 43 bytes
+# of MAC header, ESP-NOW vendor element and FCS. A 250-byte unicast at 1 Mbit/s takes
+# 3.2 ms, which matches the ~3 ms per frame measured for ESP-NOW.
 _OVERHEAD_BYTES = 43
-_ACK_US = 10.0 + 192.0 + 14 * 8.0
+_ACK_BYTES = 14
+#: PHY rates ESP-NOW can be set to (esp_wifi_config_espnow_rate): name, Mbit/s, OFDM.
+PHYS = (
+    ("1M", 1.0, False),
+    ("2M", 2.0, False),
+    ("11M", 11.0, False),
+    ("6M", 6.0, True),
+    ("24M", 24.0, True),
+    ("54M", 54.0, True),
+)
+#: State report rates compared [Hz]: the control loop's 100 Hz, the firmware's 50 Hz, half that.
+REPORT_RATES = (100.0, 50.0, 25.0)
 
 
-def airtime_us(payload_bytes, unicast):
-    """Estimated channel time of one ESP-NOW frame at 1 Mbit/s [us]."""
-    t = _ACCESS_US + _PREAMBLE_US + (payload_bytes + _OVERHEAD_BYTES) * 8.0
-    return t + (_ACK_US if unicast else 0.0)
+def _ofdm_us(bits, mbps):
+    """Preamble, header and the 4 us symbols of ``bits`` at ``mbps`` [us]."""
+    return 20.0 + 4.0 * math.ceil((22 + bits) / (4.0 * mbps))
+
+
+def airtime_us(payload_bytes, unicast, mbps=1.0, ofdm=False):
+    """Estimated channel time of one ESP-NOW frame [us] at ``mbps`` Mbit/s."""
+    bits = 8 * (payload_bytes + _OVERHEAD_BYTES)
+    if ofdm:
+        t = 28.0 + 7.5 * 9.0 + _ofdm_us(bits, mbps)
+        return t + (16.0 + _ofdm_us(8 * _ACK_BYTES, min(mbps, 24.0)) if unicast else 0.0)
+    t = 50.0 + 15.5 * 20.0 + 192.0 + bits / mbps
+    return t + (10.0 + 192.0 + 8 * _ACK_BYTES / min(mbps, 2.0) if unicast else 0.0)
+
+
+def channel_load(command_us, state_us, report_rate, command_rate=CONTROL_RATE):
+    """Share of the channel [-] of one command frame per tick and MODULES state reports."""
+    return (command_rate * command_us + report_rate * MODULES * state_us) * 1e-6
 
 
 def rate(fn, items, seconds):
@@ -127,6 +156,24 @@ def main():
                 "channel_share_1mbps": needed * air * 1e-6,
             }
         )
+    (_, cmd_bytes, cmd_unicast, *_), (_, state_bytes, state_unicast, *_) = rows[:2]
+    result["channel"] = [
+        {
+            "phy": name,
+            "command_airtime_us": airtime_us(cmd_bytes, cmd_unicast, mbps, ofdm),
+            "state_airtime_us": airtime_us(state_bytes, state_unicast, mbps, ofdm),
+            "load": {
+                f"{hz:g}": channel_load(
+                    airtime_us(cmd_bytes, cmd_unicast, mbps, ofdm),
+                    airtime_us(state_bytes, state_unicast, mbps, ofdm),
+                    hz,
+                    min(hz, CONTROL_RATE),
+                )
+                for hz in REPORT_RATES
+            },
+        }
+        for name, mbps, ofdm in PHYS
+    ]
     size, encode, decode, needed = serial
     result["serial"] = {
         "frame": "serial rx(state)",
@@ -155,6 +202,14 @@ def main():
         f"{s['frame']:<22}{s['bytes']:>6}{s['encode_per_s']:>12.0f}{s['decode_per_s']:>14.0f}"
         f"{s['needed_per_s']:>10.0f}{s['headroom']:>9.0f}x"
     )
+    print(f"\nchannel load, {MODULES} modules, one command frame per report (no collisions):")
+    print(f"{'PHY':<6}{'cmd [us]':>10}{'state [us]':>12}" + "".join(
+        f"{f'{hz:g} Hz':>9}" for hz in REPORT_RATES))  # fmt: skip
+    for row in result["channel"]:
+        print(
+            f"{row['phy']:<6}{row['command_airtime_us']:>10.0f}{row['state_airtime_us']:>12.0f}"
+            + "".join(f"{v:>9.0%}" for v in row["load"].values())
+        )
     total = sum(row["channel_share_1mbps"] for row in result["frames"])
     print(
         f"radio channel at 1 Mbit/s, {CONTROL_RATE:.0f} Hz x {MODULES} modules: {total:.0%} "
