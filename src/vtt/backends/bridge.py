@@ -52,6 +52,7 @@ from vtt.core.signals import MemberCommand, ModuleSettings, ModuleState, Observa
 from vtt.errors import BackendError, ModuleTimeout, require
 from vttmod import protocol as p
 from vttmod import serial_link as s
+from vttmod.hardware import LOOP_PERIOD_S
 from vttmod.modes import STATUS_FAULTS
 from vttmod.module import ModuleConfig
 
@@ -117,6 +118,7 @@ class _Member:
     time_ms: int | None = None  # the module's clock, unwrapped [ms]
     round_trips: list[float] = field(default_factory=list)
     welcomes: int = 0
+    firmware: int | None = None  # version word of the latest hello
     boot_count: int | None = None
 
 
@@ -133,7 +135,7 @@ class HardwareBackend(Backend):
             each must have a module in the robot file.
         state_timeout: Age of the latest state at which ``read`` gives up [s].
         discovery_timeout: How long to wait for every module to join [s].
-        timestep: The smallest control step [s] (the modules' report period).
+        timestep: The smallest control step [s] (the modules' loop period).
         clock: A :class:`Clock`; real time by default.
         baudrate: Of the serial port.
         nonces: ``nonces(n)`` gives ``n`` fresh random bytes (``os.urandom``; a seeded
@@ -149,7 +151,7 @@ class HardwareBackend(Backend):
         members: tuple[str, ...] | None = None,
         state_timeout: float = STATE_TIMEOUT,
         discovery_timeout: float = DISCOVERY_TIMEOUT,
-        timestep: float = 0.01,
+        timestep: float = LOOP_PERIOD_S,
         clock: Clock | None = None,
         baudrate: int = BAUDRATE,
         nonces: Callable[[int], bytes] = os.urandom,
@@ -258,7 +260,7 @@ class HardwareBackend(Backend):
 
     def _welcome(self, radio_mac: bytes, seq: int, hello: tuple) -> None:
         """Answer a hello; a replayed one only adds an offer (see ``HostLink.welcome``)."""
-        mac, _firmware, boot_count, nonce = hello
+        mac, firmware, boot_count, nonce = hello
         slot = self.robot.slot_of_mac(mac)
         if slot is None or bytes(radio_mac) != bytes(mac):
             key = format_mac(mac)
@@ -267,6 +269,7 @@ class HardwareBackend(Backend):
             return
         member = self._by_slot[slot]
         member.welcomes += 1
+        member.firmware = firmware
         member.boot_count = boot_count
         welcome = self.link.welcome(
             mac, slot, nonce, self._nonces(p.NONCE_SIZE), freshness=(boot_count, seq)
@@ -426,7 +429,8 @@ class HardwareBackend(Backend):
 
     def link_statistics(self) -> LinkStatistics:
         """Per member: states received, lost (sequence gaps), round trip (command sent to
-        the first state reporting it) median and 95th percentile [s], welcomes; counters:
+        the first state reporting it) median and 95th percentile [s], welcomes, the firmware
+        version and boot count of the latest hello; counters:
         the master's (``master.<name>``), the serial decoder's (``serial.<name>``),
         ``rejected_frames``, ``unknown_hellos`` and ``errors`` (frames that failed)."""
         per_member = {}
@@ -438,6 +442,8 @@ class HardwareBackend(Backend):
                 round_trip_median=trips[len(trips) // 2] if trips else math.nan,
                 round_trip_p95=trips[int(0.95 * (len(trips) - 1))] if trips else math.nan,
                 welcomes=m.welcomes,
+                firmware=m.firmware,
+                boot_count=m.boot_count,
             )
         counters = {f"master.{k}": int(v) for k, v in self.master_stats.items()}
         decoder = self.decoder

@@ -25,6 +25,7 @@ from vtt.cli import (
     log,
     report,
     reproduce,
+    robot,
     sim,
     statics,
 )
@@ -32,7 +33,20 @@ from vtt.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR, Parser, error_li
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
-COMMANDS = (info, statics, fk, sim, firmware, reproduce, report, calibrate, demo, log, export)
+COMMANDS = (
+    info,
+    statics,
+    fk,
+    sim,
+    firmware,
+    robot,
+    reproduce,
+    report,
+    calibrate,
+    demo,
+    log,
+    export,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,23 +28,28 @@ import numpy as np
 
 from vtt.control.config import CONTROL_PERIOD, ControllerConfig
 from vtt.control.reference import Reference
+from vtt.control.registry import make_controller
 from vtt.core.recorder import Recording
 from vtt.core.runner import run
+from vtt.experiments import plots
+from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
+    SIM,
+    TrialParams,
     TrialResult,
     TrialSpec,
-    controller_and_twin,
-    recording_path,
+    saved_result,
     scene_options,
+    summary_agreement,
     trial_metadata,
 )
 from vtt.experiments.force_response import (
     MEASURED_FORCE,
     RAMP_SETPOINT,
-    finite_or_none,
     ramp_hold_duration,
     ramp_hold_metrics,
 )
+from vtt.experiments.markdown import fmt, image_lines, table
 from vtt.sim.backend import SimParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss.library import TARGET_NODES, configuration
@@ -84,6 +90,20 @@ def node_force_scene(config: str, sim: SimParams) -> Scene:
     )
 
 
+@dataclass(frozen=True)
+class NodeForceParams(TrialParams):
+    """A node-force trial: the truss ``config``, the ramp's ``axis`` ("x" or "z") and
+    ``target`` [N], then ``hold_time`` [s] at it."""
+
+    config: str
+    axis: str
+    target: float
+    hold_time: float = HOLD_TIME
+
+
+PARAMS = NodeForceParams
+
+
 def controller_config(controller: str, node: str, axis: np.ndarray) -> ControllerConfig:
     """The target node controlled; ``decoupled`` force-controls the ramp's axis only."""
     if controller == "decoupled":
@@ -95,15 +115,14 @@ def controller_config(controller: str, node: str, axis: np.ndarray) -> Controlle
 def run_node_force(
     config: str, axis_name: str, target: float, controller: str, sim: SimParams, seed: int,
     hold_time: float = HOLD_TIME, metadata: dict | None = None,
+    make_backend: BackendFactory = SIM,
 ) -> tuple[Recording, dict[str, Any]]:  # fmt: skip
     """One ramp to ``target`` [N] along ``axis_name`` at the target node of ``config``."""
     scene = node_force_scene(config, sim)
     truss = scene.truss
     node = TARGET_NODES[config]
     axis = np.array(AXES[axis_name])
-    ctrl, backend = controller_and_twin(
-        controller, truss, scene, sim, seed, controller_config(controller, node, axis)
-    )
+    ctrl = make_controller(controller, truss, controller_config(controller, node, axis))
     start = truss.positions[truss.node_index(node)].copy()
 
     def reference(t: float) -> Reference:
@@ -111,7 +130,8 @@ def run_node_force(
         return Reference({node: start}, {node: force * axis}, {node: np.zeros(3)})
 
     duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
-    recording = run(ctrl, backend, reference, duration, CONTROL_PERIOD, metadata)
+    with make_backend(scene, sim, seed) as backend:
+        recording = run(ctrl, backend, reference, duration, CONTROL_PERIOD, metadata)
     t = recording["time"]
     along = recording[f"load_cell_{CELL}"] @ axis
     window = (t >= SETTLE_TIME - TARE_WINDOW) & (t < SETTLE_TIME)
@@ -142,7 +162,7 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
             targets = TARGETS if controller == "paper" else COMPARED_TARGETS
             cases = tuple(case for case in every if case[2] in targets)
         for config, axis, target in cases:
-            params = {"config": config, "axis": axis, "target": target, "hold_time": hold}
+            params = NodeForceParams(config, axis, target, hold)
             name = f"{config}/{axis}/{target:g}N/{controller}"
             # The seed follows the case, so every controller meets the same sensor noise.
             seed = every.index((config, axis, target))
@@ -153,23 +173,23 @@ def trials(quick: bool, controllers: Sequence[str]) -> list[TrialSpec]:
 def simulated_seconds(spec: TrialSpec) -> float:
     """Simulated time of a node-force trial [s] (for scheduling and the time-left estimate)."""
     p = spec.params
-    return ramp_hold_duration(float(p["target"]), RAMP_RATE, SETTLE_TIME, float(p["hold_time"]))
+    return ramp_hold_duration(float(p.target), RAMP_RATE, SETTLE_TIME, float(p.hold_time))
 
 
-def run_trial(spec: TrialSpec, sim: SimParams, out_dir: Path) -> TrialResult:
+def run_trial(
+    spec: TrialSpec, sim: SimParams, out_dir: Path, make_backend: BackendFactory = SIM
+) -> TrialResult:
     p = spec.params
     recording, metrics = run_node_force(
-        p["config"], p["axis"], float(p["target"]), spec.controller, sim, spec.seed,
-        float(p.get("hold_time", HOLD_TIME)), trial_metadata(spec, sim),
+        p.config, p.axis, float(p.target), spec.controller, sim, spec.seed,
+        float(p.hold_time), trial_metadata(spec, sim), make_backend,
     )  # fmt: skip
-    path = recording_path(spec)
-    recording.save(Path(out_dir) / path)
     failure = None
     if not math.isfinite(metrics["hold_error_pct"]):
         failure = "no hold phase measured"
     elif metrics["saturated"]:
         failure = "a member force command saturated"
-    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+    return saved_result(spec, recording, metrics, out_dir, failure)
 
 
 def _mean(values: list[Any]) -> float | None:
@@ -184,9 +204,9 @@ def summarize(results: list[TrialResult]) -> dict:
     for r in results:
         p = r.spec.params
         cell = {**r.metrics, "failure": r.failure}
-        table.setdefault(r.spec.controller, {}).setdefault(p["config"], {}).setdefault(
-            p["axis"], {}
-        )[f"{p['target']:g}"] = cell
+        table.setdefault(r.spec.controller, {}).setdefault(p.config, {}).setdefault(p.axis, {})[
+            f"{p.target:g}"
+        ] = cell
     for per_config in table.values():
         rows = [m for axes in per_config.values() for cells in axes.values()
                 for m in cells.values()]  # fmt: skip
@@ -242,36 +262,32 @@ def _agreement(per_config: dict, controller: str | None) -> list[dict[str, Any]]
 
 def figures(results: list[TrialResult], summary: dict, out_dir: Path) -> list[tuple[str, Path]]:
     """Fig. 11 redrawn: one panel per truss and axis, for the checked controller."""
-    from vtt.experiments.report import force_response_figure
-
     out_dir = Path(out_dir)
     controller = summary.get("checked_controller")
     out = []
     for config in CONFIGURATIONS:
         for axis in AXES:
             rows = [r for r in results if r.spec.controller == controller
-                    and r.spec.params["config"] == config and r.spec.params["axis"] == axis
+                    and r.spec.params.config == config and r.spec.params.axis == axis
                     and r.recording is not None]  # fmt: skip
             if not rows:
                 continue
             curves = []
-            for r in sorted(rows, key=lambda r: r.spec.params["target"]):
+            for r in sorted(rows, key=lambda r: r.spec.params.target):
                 assert r.recording is not None
                 rec = Recording.load(out_dir / r.recording)
-                curves.append((f"{r.spec.params['target']:g} N", rec["time"] - SETTLE_TIME,
+                curves.append((f"{r.spec.params.target:g} N", rec["time"] - SETTLE_TIME,
                                rec["measured_force"], rec["ramp_setpoint"]))  # fmt: skip
             name = f"fig11_{config}_{axis}"
             title = f"Fig. 11: {config}, {axis} force at {TARGET_NODES[config]} ({controller})"
             ylabel = f"{axis} force at the load cell [N]"
-            path = force_response_figure(out_dir, name, curves, ylabel, title)
+            path = plots.force_response_figure(out_dir, name, curves, ylabel, title)
             out.append((f"Fig. 11: {config}, {axis} direction (dashed: set point)", path))
     return out
 
 
 def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
     """Experiment 2's Markdown: hold error and overshoot per truss, axis, target, controller."""
-    from vtt.experiments.report import fmt, image_lines, table
-
     rows = []
     for controller, per_config in summary["controllers"].items():
         for config in CONFIGURATIONS:
@@ -318,3 +334,21 @@ def report_section(summary: dict, figures: list[tuple[str, Path]]) -> str:
                      f"%, worst {fmt(o.get('hold_error_pct_max'), 2)} % (paper: within ~5 %); "
                      f"mean overshoot {fmt(o.get('overshoot_pct_mean'), 1)} %.")  # fmt: skip
     return "\n".join([*lines, "", *image_lines(figures)])
+
+
+def comparison_columns(summary: dict, controller: str) -> list[tuple[str, str]]:
+    """Mean hold error and overshoot over every target, axis and truss [%]."""
+    overall = summary["controllers"].get(controller, {}).get("overall", {})
+    return [
+        ("node hold error %", fmt(overall.get("hold_error_pct_mean"), 2)),
+        ("node overshoot %", fmt(overall.get("overshoot_pct_mean"), 1)),
+    ]
+
+
+def comparison_notes(summary: dict) -> list[str]:
+    return ["Node force (experiment 2): mean hold error and overshoot over every target, axis "
+            "and truss.", ""]  # fmt: skip
+
+
+#: The paper's claims on Fig. 11 beside ours: the summary's ``agreement`` rows.
+agreement = summary_agreement

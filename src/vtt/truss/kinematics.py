@@ -1,6 +1,6 @@
 """Kinematics of the truss: member lengths, the rigidity matrix, forward kinematics.
 
-Conventions (DESIGN.md): member ``i`` joins nodes ``a → b``,
+Conventions (docs/design.md): member ``i`` joins nodes ``a → b``,
 ``l_i = |p_a − p_b|``, ``u_i = (p_a − p_b) / l_i``; the rigidity matrix
 ``J ∈ R^{M×3N}`` has ``u_iᵀ`` in node a's columns of row ``i`` and ``−u_iᵀ`` in
 node b's, so that ``L̇ = J Ṗ``. Stacked vectors are node-major.
@@ -199,7 +199,7 @@ class _FreeCoordinates(NamedTuple):
     entry is its member's unit vector along its row's axis, signed, or zero.
     """
 
-    index: np.ndarray
+    index: np.ndarray  # type: ignore[assignment]  # the field's name shadows tuple.index
     K: np.ndarray | sp.csr_matrix
     c0: np.ndarray
     template: np.ndarray  # the truss's positions, where the fixed coordinates come from
@@ -393,7 +393,7 @@ def solve_gram(
     if n == 0:
         return GramSolution(np.zeros(0), 0)
     if n <= DENSE_LIMIT:
-        dense = G.toarray() if sp.issparse(G) else np.asarray(G)
+        dense = sp.csr_matrix(G).toarray() if sp.issparse(G) else np.asarray(G)
         return _solve_dense_gram(dense, b, prove_nonsingular)
     G = sp.csr_matrix(G)
     y = _conjugate_gradient(G, b)
