@@ -50,7 +50,7 @@ RESTRICTED = {
     "mujoco": ("vtt.sim",),
     "serial": ("vtt.backends.bridge",),
     "cyclonedds": ("vtt.ros",),
-    "matplotlib": ("vtt.experiments.plots",),
+    "matplotlib": ("vtt.experiments.plots", "vtt.tasks.figures"),
     # numba compiles through vtt.compile; the twin's kernel binds mj_step with it
     "numba": ("vtt.compile", "vtt.sim.kernel"),
     "llvmlite": ("vtt.sim.kernel",),

@@ -23,30 +23,24 @@ from vtt.cli import (
     fk,
     info,
     log,
+    plot,
     report,
     reproduce,
     robot,
+    run,
     sim,
     statics,
+    tasks,
+    video,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR, Parser, error_line
 from vtt.errors import VttError
 
 #: Subcommand modules, in the order ``vtt --help`` lists them.
 COMMANDS = (
-    info,
-    statics,
-    fk,
-    sim,
-    firmware,
-    robot,
-    reproduce,
-    report,
-    calibrate,
-    demo,
-    log,
-    export,
-)
+    info, statics, fk, sim, firmware, robot, reproduce, report, calibrate, demo, log, export,
+    tasks, run, plot, video,
+)  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,202 @@
+"""The supervisor: faults from what the modules report, and the reaction within 3 periods."""
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vtt.core.signals import Command, ControllerDiagnostics, MemberCommand, ModuleState, Observation
+from vtt.core.supervisor import LINK_TIMEOUT, Supervisor
+from vtt.session import run_task
+from vtt.tasks.io import load_task, task_from_dict, task_to_dict
+from vtt.tasks.library import find_task
+from vtt.truss.library import configuration
+from vttmod.modes import MODE_HOLD, STATUS_SATURATED, STATUS_SENSOR
+
+EXAMPLES = Path(__file__).parents[1] / "examples" / "tasks"
+TRUSS = configuration("tetrahedron")
+
+
+def observation(t, **changes):
+    modules = {}
+    for name in TRUSS.member_names:
+        state = ModuleState(1.2, 10.0, 0.0, MODE_HOLD, 0, t)
+        modules[name] = state._replace(**changes.get(name, {}))
+    return Observation(t, modules)
+
+
+GOOD = Command({m: MemberCommand.hold() for m in TRUSS.member_names})
+REJECTED = Command(GOOD.members, (), False, ControllerDiagnostics.empty(4, 1, "invalid reference"))
+
+
+def test_a_healthy_tick_raises_nothing_and_a_warning_bit_is_not_a_fault():
+    sup = Supervisor(TRUSS)
+    assert sup.check(0.0, observation(0.0), GOOD) == []
+    assert sup.check(0.02, observation(0.02, m03={"status": STATUS_SATURATED}), GOOD) == []
+
+
+def test_a_sensor_bit_is_one_fault_with_the_policy_even_if_it_stays():
+    sup = Supervisor(TRUSS, policy="stop")
+    first = sup.check(0.0, observation(0.0, m03={"status": STATUS_SENSOR}), GOOD)
+    again = sup.check(0.02, observation(0.02, m03={"status": STATUS_SENSOR}), GOOD)
+    assert [(f.kind, f.member, f.reaction) for f in first] == [("sensor", "m03", "stop")]
+    assert again == [] and len(sup.faults) == 1
+
+
+@pytest.mark.parametrize(
+    ("change", "kind"),
+    [
+        ({"force": math.nan}, "nan_reading"),
+        ({"length": math.inf}, "nan_reading"),
+        ({"length": 5.0}, "out_of_range"),
+        ({"force": 1e4}, "out_of_range"),
+    ],
+)
+def test_bad_readings_are_faults(change, kind):
+    sup = Supervisor(TRUSS)
+    assert [f.kind for f in sup.check(0.0, observation(0.0, m13=change), GOOD)] == [kind]
+
+
+@pytest.mark.parametrize("ticks", [1, 3, 5])
+def test_rejections_are_a_fault_only_when_they_persist(ticks):
+    sup = Supervisor(TRUSS, rejection_ticks=ticks)
+    seen = []
+    for i in range(ticks + 2):
+        command = GOOD if i == 0 else REJECTED  # one good tick, then rejections
+        seen.append(bool(sup.check(0.02 * i, observation(0.02 * i), command)))
+    assert seen.index(True) == ticks  # the ticks-th rejection in a row
+    sup = Supervisor(TRUSS, rejection_ticks=ticks)
+    for i in range(3 * ticks):  # alternating: never `ticks` in a row unless ticks == 1
+        sup.check(0.02 * i, observation(0.02 * i), REJECTED if i % 2 else GOOD)
+    assert bool(sup.faults) == (ticks == 1)
+
+
+def test_a_module_clock_going_back_is_a_reboot_and_a_stale_state_a_link_loss():
+    sup = Supervisor(TRUSS)
+    sup.check(0.0, observation(5.0), GOOD)
+    assert [f.kind for f in sup.check(0.02, observation(5.02, m01={"time": 0.01}), GOOD)] == [
+        "reboot"
+    ]
+    sup = Supervisor(TRUSS)
+    t, kinds = 0.0, []
+    while t < 2 * LINK_TIMEOUT and not kinds:
+        frozen = {"m12": {"time": 0.0}}
+        kinds = [f.kind for f in sup.check(t, observation(t, **frozen), GOOD)]
+        t += 0.02
+    assert kinds == ["link_loss"] and LINK_TIMEOUT < t <= LINK_TIMEOUT + 0.05
+
+
+def test_a_stuck_load_cell_on_the_emulator_ends_in_hold_within_3_periods(tmp_path):
+    result = run_task(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"), "emulator")
+    assert not result.ok
+    assert [(f.kind, f.member) for f in result.faults] == [("sensor", "m03")]
+    s = result.recording.signals
+    member = result.recording.members.index("m03")
+    first = int(np.argmax(s["status"][:, member] & STATUS_SENSOR > 0))  # first frame with the bit
+    assert s["status"][first, member] & STATUS_SENSOR and result.faults[0].time == s["time"][first]
+    assert np.all(s["cmd_mode"][first:] == MODE_HOLD)  # hold sent in that very tick
+    reported = np.all(s["mode"] == MODE_HOLD, axis=1)
+    held_at = first + int(np.argmax(reported[first:]))
+    assert reported[first:].any() and held_at - first <= 3
+    assert reported[held_at:].all()  # and it stays in hold
+    assert not s["status"][:first, member].any() & STATUS_SENSOR
+
+
+def test_vtt_run_exits_0_and_prints_the_summary_last(tmp_path):
+    log = tmp_path / "r.npz"
+    out = subprocess.run(
+        [sys.executable, "-m", "vtt.cli", "run", "grasp_xy_circle", "--backend", "sim",
+         "--duration", "1", "--log", str(log), "--json"],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout.strip().splitlines()[-1])
+    assert summary["ok"] is True and summary["faults"] == [] and summary["log"] == str(log)
+    assert summary["duration_s"] == pytest.approx(1.0) and log.exists()
+    assert "simulated" in out.stderr and "wall" in out.stderr
+
+
+def test_vtt_run_refuses_the_prism_before_it_runs():
+    out = subprocess.run(
+        [sys.executable, "-m", "vtt.cli", "run", str(EXAMPLES / "prism_push_z.yaml")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert "mechanism: nodes ['n5'] can move" in out.stderr and out.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize(
+    ("kind", "seen", "latency"),
+    [
+        ("load_cell_stuck", {"sensor"}, 2.0),  # 200 module ticks with the motor driving
+        ("load_cell_saturated", {"sensor", "nan_reading"}, 0.0),
+        ("power_off", {"link_loss"}, LINK_TIMEOUT),
+        ("reboot", {"link_loss"}, LINK_TIMEOUT),
+    ],
+)
+def test_module_faults_scripted_on_the_twin_are_seen_from_what_the_modules_report(
+    kind, seen, latency
+):
+    data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
+    data["faults"] = [{"type": kind, "at": 3.0, "member": "m03"}]
+    result = run_task(task_from_dict(data), "sim")
+    assert not result.ok
+    assert {f.kind for f in result.faults} == seen and {f.member for f in result.faults} == {"m03"}
+    first = min(f.time for f in result.faults) - 3.0
+    assert latency < first <= latency + 0.06  # plus up to a report period, the radio, a tick
+    s = result.recording.signals
+    tick = int(np.argmax(s["time"] >= min(f.time for f in result.faults) - 1e-9))
+    assert np.all(s["cmd_mode"][tick:] == MODE_HOLD) and s["supervisor_held"][tick:].all()
+
+
+@pytest.mark.parametrize(("burst", "faulted"), [(0.1, False), (1.0, True)])
+def test_a_burst_of_link_loss_on_the_twin_is_a_fault_only_past_the_link_timeout(burst, faulted):
+    data = task_to_dict(find_task("tetrahedron_push_z"))
+    data["faults"] = [{"type": "link_loss", "at": 2.0, "duration": burst}]
+    result = run_task(task_from_dict(data), "sim")
+    assert result.ok != faulted
+    if faulted:
+        lost = [f for f in result.faults if f.kind == "link_loss"]
+        assert result.faults[: len(lost)] == lost  # first: every module's link, once each
+        assert len(lost) == 6
+        # the modules' watchdogs held them meanwhile; their status arrives when the link is back
+        assert {f.kind for f in result.faults} <= {"link_loss", "watchdog"}
+        first = min(f.time for f in result.faults) - 2.0
+        assert LINK_TIMEOUT < first <= LINK_TIMEOUT + 0.06  # plus up to a report and a tick
+
+
+def test_the_fault_is_in_the_mcap_log_and_on_diagnostics(tmp_path):
+    from mcap_ros2.reader import read_ros2_messages
+
+    log = tmp_path / "e.mcap"
+    result = run_task(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"), "emulator", log=log)
+    assert result.log == log and not result.ok
+    supervisor, module = [], []
+    for m in read_ros2_messages(str(log), topics=["/diagnostics"]):
+        for status in m.ros_msg.status:
+            if status.name == "vtt/supervisor":
+                supervisor.append({kv.key: kv.value for kv in status.values})
+            if status.name == "vtt/modules/m03" and "sensor" in status.message:
+                module.append(m.log_time_ns * 1e-9)
+    assert supervisor == [{"kind": "sensor", "member": "m03", "reaction": "hold"}]
+    assert module and module[0] == pytest.approx(result.faults[0].time, abs=1e-6)
+
+
+def test_a_module_losing_power_on_the_emulator_ends_the_run_with_its_log_closed(tmp_path):
+    from vtt.core.mcapio import read_records
+    from vtt.core.runlog import read_log
+
+    data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
+    data["faults"] = [{"type": "power_off", "at": 2.0, "member": "m13"}]
+    log = tmp_path / "p.mcap"
+    result = run_task(task_from_dict(data), "emulator", log=log)
+    assert not result.ok and [f.kind for f in result.faults] == ["module_timeout"]
+    assert 2.0 < result.faults[0].time < 2.5 and result.duration_s < 3.0
+    assert read_records(log).complete  # the timeout no longer discards the run's record
+    logged = read_log(log)
+    assert logged.metadata["faults"][0]["kind"] == "module_timeout"
+    assert len(logged.signals["time"]) == len(result.recording["time"]) > 100
