@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: The layers, bottom first: (layer, module prefixes). The longest matching prefix wins.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("base", ("vtt.errors", "vtt.files", "vttmod.hardware")),
+    ("base", ("vtt.errors", "vtt.files", "vtt.compile", "vtt.colors", "vttmod.hardware")),
     ("module logic", ("vttmod",)),
     ("firmware", ("vttfw",)),
     ("truss model", ("vtt.truss",)),
@@ -32,7 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("core", ("vtt.core",)),
     ("backends", ("vtt.sim", "vtt.backends", "vtt.firmware")),
     ("tasks & experiments", ("vtt.experiments", "vtt.tasks", "vtt.robotops")),
-    ("interfaces", ("vtt.cli", "vtt.ros", "vtt.viewer", "vtt")),
+    ("interfaces", ("vtt.cli", "vtt.ros2", "vtt.viewer", "vtt")),
 )
 RANK = {name: k for k, (name, _) in enumerate(LAYERS)}
 
@@ -49,8 +49,12 @@ FACTORY = "vtt.experiments.backends"
 RESTRICTED = {
     "mujoco": ("vtt.sim",),
     "serial": ("vtt.backends.bridge",),
-    "cyclonedds": ("vtt.ros",),
+    "cyclonedds": ("vtt.ros2",),
     "matplotlib": ("vtt.experiments.plots", "vtt.tasks.figures"),
+    # numba compiles through vtt.compile; the twin's kernel binds mj_step with it
+    "numba": ("vtt.compile", "vtt.sim.kernel"),
+    "llvmlite": ("vtt.sim.kernel",),
+    "distributed": ("vtt.experiments.executor",),
 }
 
 #: What module-logic code may import from outside itself (MicroPython has these).

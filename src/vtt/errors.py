@@ -96,6 +96,10 @@ class LogFileError(VttError, ValueError):
     """A log file cannot be read or written (not MCAP, truncated beyond repair, bad record)."""
 
 
+class DisplayError(VttError, ValueError):
+    """A picture or view was asked for with invalid settings (colour scale, port, frames)."""
+
+
 class MissingDependencyError(VttError, ImportError):
     """An optional dependency is missing; the message says which extra to install."""
 

@@ -27,8 +27,9 @@ from vtt.core.signals import (
     Observation,
 )
 from vtt.errors import ControlError, VttError, shorten
-from vtt.truss.kinematics import forward_kinematics, lengths_from_positions
+from vtt.truss.kinematics import lengths_from_positions
 from vtt.truss.model import Truss
+from vtt.truss.small import SmallNodeStatics, small_forward_kinematics
 from vtt.truss.statics import NodeStatics, weight_vector
 
 #: Tolerance of the controller's forward kinematics [m RMS]: the tooth count
@@ -114,7 +115,7 @@ class _Pose:
     @property
     def statics(self) -> NodeStatics:
         if self._statics is None:
-            self._statics = NodeStatics(self._truss, self._nodes, self.fk.positions)
+            self._statics = SmallNodeStatics(self._truss, self._nodes, self.fk.positions)
         return self._statics
 
 
@@ -267,7 +268,7 @@ class TrussController:
         pose = self._pose
         if pose is not None and lengths == pose.lengths:
             return pose
-        fk = forward_kinematics(
+        fk = small_forward_kinematics(
             self.truss,
             np.array(lengths),
             guess=None if pose is None else pose.fk.positions,  # the truss's own at the start
