@@ -32,6 +32,7 @@ def cmd_view(args: argparse.Namespace) -> None:
             view_port=args.port,
             view_speed=args.speed,
             view_force_scale=args.force_scale,
+            report=None,
         )
         cmd_run(run)
         return
