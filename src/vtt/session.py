@@ -25,7 +25,7 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from vtt.backends.factory import ScriptedTwin, robot_backend
+from vtt.backends.factory import robot_backend
 from vtt.control.config import CONTROL_PERIOD
 from vtt.control.grasp import grasp_axis, grasp_force
 from vtt.control.registry import make_controller
@@ -215,7 +215,6 @@ def run_task(
         truss, task.supervisor.policy, task.supervisor.rejection_ticks, on_fault=tripped
     )
     robot = make_backend(backend, scene, params, task.twin.seed, port)
-    twin = ScriptedTwin(robot)
 
     def on_tick(t: float, observation: Observation, command: Command) -> bool:
         """Scene events and scripted faults due by ``t`` [s], the progress line, a stop."""
@@ -223,9 +222,7 @@ def run_task(
         while events and events[0].time <= t + 1e-9:
             robot.scene.remove_object(events.pop(0).remove)
         while faults and faults[0].at <= t + 1e-9:
-            fault = faults.pop(0)
-            twin.apply_fault(fault.kind, fault.member, t, fault.duration)
-        twin.update(t)
+            robot.inject(faults.pop(0).injected())
         if time.perf_counter() - last_progress >= PROGRESS_PERIOD:
             last_progress = show(t)
         return stop.requested

@@ -43,11 +43,12 @@ import numpy as np
 
 from vtt.backends.bridge import HardwareBackend, SerialHost
 from vtt.backends.robot import Robot, RobotModule
-from vtt.core.backend import Backend, LinkStatistics, SceneControl
+from vtt.core.backend import Backend, InjectedFault, LinkStatistics, SceneControl
 from vtt.core.recorder import Column
 from vtt.core.signals import MemberCommand, ModuleSettings, Observation
 from vtt.errors import BackendError
 from vtt.sim.backend import SimParams, TrussPlant, module_overrides
+from vtt.sim.faults import LinkBurst, burst
 from vtt.sim.link import RadioLinks
 from vtt.sim.scene import Scene
 from vttfw.fake_hw import FakeMachine, FakeRadio, HX711Chip
@@ -242,6 +243,8 @@ class Emulator:
         names = self.plant.member_names
         down_rng, up_rng = np.random.default_rng([seed, 1]).spawn(2)
         link = params.link
+        self._down: RadioLinks | LinkBurst | None  # a burst of loss wraps the link
+        self._up: RadioLinks | LinkBurst | None
         self._down = RadioLinks(link, len(names), down_rng) if link else None
         self._up = RadioLinks(link, len(names), up_rng) if link else None
         report_ms = int(round(params.report_period * 1000))
@@ -394,6 +397,15 @@ class Emulator:
         if not on:
             module.electronics.stop_motor()
 
+    def link_loss(self, duration: float) -> None:
+        """Lose every radio frame sent, either way, for the next ``duration`` [s]."""
+        until = self.plant.time + duration
+
+        def clock() -> float:
+            return self.plant.time
+
+        self._down, self._up = burst(self._down, until, clock), burst(self._up, until, clock)
+
     def inject_serial(self, data: bytes) -> None:
         """Put raw ``data`` on the line from the master to the host (noise, test frames)."""
         self.serial.write(data)
@@ -540,6 +552,20 @@ class EmulatorBackend(Backend):
     @property
     def scene(self) -> SceneControl:
         return self.emulator.plant.scene_control
+
+    def inject(self, fault: InjectedFault) -> None:
+        """``fault`` in the emulated robot: its electronics, its power or its radio."""
+        emulator, member = self.emulator, fault.member
+        if fault.kind == "link_loss":
+            emulator.link_loss(fault.duration)
+            return
+        assert member is not None
+        if fault.kind in ("load_cell_stuck", "load_cell_saturated"):
+            emulator.set_load_cell(member, fault.kind.removeprefix("load_cell_"))
+        elif fault.kind == "power_off":
+            emulator.power(member, False)
+        elif fault.kind == "reboot":
+            emulator.reboot(member)
 
     def record_columns(self) -> tuple[Column, ...]:
         return self.emulator.plant.record_columns()

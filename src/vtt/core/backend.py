@@ -7,7 +7,8 @@ asks it to ``advance`` by one control period, reads the module states, hands
 them to the controller and writes its commands back. Besides that loop the
 interface carries what a lab does with the robot: stop, tare the load cells,
 zero the lengths, reset latched faults, apply module settings and read the
-link's statistics.
+link's statistics; the simulated backends also take injected faults
+(:meth:`Backend.inject`) so that a lab can test its safety reactions.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import abc
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -99,6 +101,41 @@ class SceneControl(abc.ABC):
         """The whole state of the scene now, to be drawn later (a flat float array)."""
 
 
+#: Faults a simulated backend can inject, and what each does to the robot.
+FAULT_KINDS = MappingProxyType(
+    {
+        "load_cell_stuck": "the member's load cell freezes at its present reading",
+        "load_cell_saturated": "the member's load cell reads its top code",
+        "power_off": "the member's module loses power (no motor, no radio)",
+        "reboot": "the member's module restarts (its length count restarts at 0)",
+        "link_loss": "every radio frame to and from the modules is lost for `duration` s",
+    }
+)
+
+
+@dataclass(frozen=True)
+class InjectedFault:
+    """A fault made to happen now on a simulated robot (:meth:`Backend.inject`).
+
+    Attributes:
+        kind: One of :data:`FAULT_KINDS`.
+        member: The module it hits (every kind but ``link_loss``, which hits every link).
+        duration: How long a ``link_loss`` burst lasts [s]; 0 for the other kinds.
+    """
+
+    kind: str
+    member: str | None = None
+    duration: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in FAULT_KINDS:
+            raise BackendError(f"fault type {self.kind!r} is unknown; valid: {sorted(FAULT_KINDS)}")
+        if (self.kind == "link_loss") != (self.member is None):
+            raise BackendError(f"a {self.kind} fault: a member for every kind but link_loss")
+        if self.kind == "link_loss" and not self.duration > 0:
+            raise BackendError("a link_loss fault needs a duration > 0 s")
+
+
 def unsupported(setting: str, why: str) -> UnsupportedSettingError:
     """The error a backend raises for a module setting it cannot apply."""
     return UnsupportedSettingError(f"module setting '{setting}' cannot be applied: {why}")
@@ -166,6 +203,15 @@ class Backend(abc.ABC):
         raise BackendError(
             f"{type(self).__name__} has no scene control: on the robot an operator places and "
             "removes objects"
+        )
+
+    def inject(self, fault: InjectedFault) -> None:
+        """Make ``fault`` happen now, in the modules' electronics or the radio (never in what
+        the supervisor reads directly); a backend that cannot (the real robot) raises
+        :class:`~vtt.errors.BackendError` saying so."""
+        raise BackendError(
+            f"{type(self).__name__} cannot inject a '{fault.kind}' fault: on a real robot, "
+            "make it happen"
         )
 
     def record_columns(self) -> tuple[Column, ...]:

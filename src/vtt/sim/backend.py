@@ -25,12 +25,13 @@ from typing import Any
 import mujoco
 import numpy as np
 
-from vtt.core.backend import Backend, LinkStatistics, MemberLink, unsupported
+from vtt.core.backend import Backend, InjectedFault, LinkStatistics, MemberLink, unsupported
 from vtt.core.recorder import Column
 from vtt.core.runner import check_period
 from vtt.core.signals import MemberCommand, ModuleSettings, ModuleState, Observation
 from vtt.errors import BackendError, SimulationError
 from vtt.sim.actuator import SpiralZipperParams, extension_rate
+from vtt.sim.faults import inject_twin
 from vtt.sim.link import LinkParams, RadioLinks
 from vtt.sim.mjcf import SceneIndex, build_model, reset
 from vtt.sim.scene import Scene
@@ -400,6 +401,9 @@ class SimBackend(Backend):
     @property
     def scene(self) -> TwinSceneControl:
         return self.plant.scene_control
+
+    def inject(self, fault: InjectedFault) -> None:
+        inject_twin(self, fault)
 
     def record_columns(self) -> tuple[Column, ...]:
         return self.plant.record_columns()

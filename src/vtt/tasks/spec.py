@@ -35,6 +35,7 @@ from typing import ClassVar
 
 from vtt.control.sequences import TaskSequence
 from vtt.control.trajectories import AXES, PAPER_TRAJECTORIES
+from vtt.core.backend import FAULT_KINDS, InjectedFault
 from vtt.errors import VttError
 
 FORMAT = "vtt-task/2"
@@ -490,18 +491,6 @@ class TwinSpec:
         object.__setattr__(self, "calibrated", bool(self.calibrated))
 
 
-#: Scripted faults: what each does to the simulated robot (the supervisor never reads these).
-FAULT_KINDS = MappingProxyType(
-    {
-        "load_cell_stuck": "the member's load cell freezes at its present reading",
-        "load_cell_saturated": "the member's load cell reads its top code",
-        "power_off": "the member's module loses power (no motor, no radio)",
-        "reboot": "the member's module restarts (its length count restarts at 0)",
-        "link_loss": "every radio frame to and from the modules is lost for `duration` s",
-    }
-)
-
-
 @dataclass(frozen=True)
 class ScriptedFault:
     """A fault the simulator or the emulator applies at time ``at`` [s] of the run.
@@ -529,6 +518,10 @@ class ScriptedFault:
                 raise TaskError("a link_loss fault needs a duration > 0 s")
         else:
             object.__setattr__(self, "member", name(self.member, f"fault {self.kind} member"))
+
+    def injected(self) -> InjectedFault:
+        """The fault as the backend injects it (:meth:`vtt.core.backend.Backend.inject`)."""
+        return InjectedFault(self.kind, self.member, self.duration)
 
 
 @dataclass(frozen=True)
