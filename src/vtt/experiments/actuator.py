@@ -24,9 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from vtt.control.config import CONTROL_PERIOD
 from vtt.core.recorder import Recording
-from vtt.core.runner import run
 from vtt.core.signals import (
     Command,
     Diagnostics,
@@ -45,6 +43,7 @@ from vtt.experiments.common import (
     saved_result,
     scene_options,
     summary_agreement,
+    supervised_run,
     trial_metadata,
 )
 from vtt.experiments.force_response import (
@@ -180,8 +179,11 @@ def run_bench(
     """One ramp to ``target`` [N] on the bench: the recording and its metrics."""
     controller = BenchRamp(target)
     duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
-    with make_backend(bench_scene(sim), sim, seed) as backend:
-        recording = run(controller, backend, lambda t: None, duration, CONTROL_PERIOD, metadata)
+    scene = bench_scene(sim)
+    with make_backend(scene, sim, seed) as backend:
+        recording = supervised_run(
+            controller, backend, scene.truss, lambda t: None, duration, metadata
+        )
     force = tared(recording, np.array([0.0, 0.0, 1.0]), SETTLE_TIME)
     recording.add(MEASURED_FORCE, force)
     metrics = ramp_hold_metrics(recording["time"], force, target, RAMP_RATE, SETTLE_TIME)

@@ -25,14 +25,18 @@ from __future__ import annotations
 
 import importlib
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Protocol
 
+from vtt.control.config import CONTROL_PERIOD
 from vtt.core.backend import Backend
 from vtt.core.recorder import Recording
+from vtt.core.runner import run
+from vtt.core.signals import Command, Observation
+from vtt.core.supervisor import Supervisor
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.errors import ExperimentError
 from vtt.files import load_file
@@ -144,6 +148,7 @@ class TrialResult:
         failure: Why the trial failed (dropped object, saturation, unreachable pose,
             divergence, an exception), or None. A failure is a result: it is shown.
         wall_time: Wall-clock time the trial took [s].
+        faults: The supervisor's faults in the trial (``FaultEvent.to_json``), in order.
     """
 
     spec: TrialSpec
@@ -151,6 +156,7 @@ class TrialResult:
     recording: Path | None
     failure: str | None = None
     wall_time: float = 0.0
+    faults: list[dict[str, Any]] = field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -159,6 +165,7 @@ class TrialResult:
             "recording": None if self.recording is None else self.recording.as_posix(),
             "failure": self.failure,
             "wall_time": self.wall_time,
+            "faults": self.faults,
         }
 
     @classmethod
@@ -170,6 +177,7 @@ class TrialResult:
             None if recording is None else Path(recording),
             data.get("failure"),
             float(data.get("wall_time", 0.0)),
+            list(data.get("faults", [])),
         )
 
 
@@ -396,6 +404,31 @@ def params_to_json(sim: SimParams) -> dict[str, Any]:
 
 
 # --- running ---------------------------------------------------------------------------------
+#: What the supervisor does in a trial: hold every module, as in ``vtt run``. The paper's
+#: trials raise no fault, so their numbers are those of an unsupervised run.
+TRIAL_POLICY = "hold"
+
+
+def supervised_run(
+    controller: Any, backend: Backend, truss: Truss, reference: Any, duration: float,
+    metadata: Mapping[str, Any] | None = None,
+    on_tick: Callable[[float, Observation, Command], bool | None] | None = None,
+) -> Recording:  # fmt: skip
+    """The core runner with the supervisor (:data:`TRIAL_POLICY`) over ``duration`` [s];
+    its faults go in the recording's metadata (``faults``), from there in the trial's result."""
+    supervisor = Supervisor(truss, TRIAL_POLICY)
+    recording = run(
+        controller, backend, reference, duration, CONTROL_PERIOD, metadata, on_tick, (), supervisor
+    )
+    recording.metadata["faults"] = [f.to_json() for f in supervisor.faults]
+    return recording
+
+
+def trial_faults(recording: Recording) -> list[dict[str, Any]]:
+    """The supervisor's faults a trial's recording carries (none for an unsupervised run)."""
+    return list(recording.metadata.get("faults", []))
+
+
 def recording_path(spec: TrialSpec) -> Path:
     """Where a trial's Recording goes, relative to the output directory."""
     return Path("runs") / spec.experiment / f"{spec.name}.npz"
@@ -415,7 +448,8 @@ def saved_result(
     metrics' NaN and infinities as None (strict JSON)."""
     path = recording_path(spec)
     recording.save(Path(out_dir) / path)
-    return TrialResult(spec, {k: finite_or_none(v) for k, v in metrics.items()}, path, failure)
+    metrics = {k: finite_or_none(v) for k, v in metrics.items()}
+    return TrialResult(spec, metrics, path, failure, faults=trial_faults(recording))
 
 
 def finite_or_none(value: Any) -> Any:

@@ -23,7 +23,6 @@ from vtt.control.grasp import grasp_axis
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
 from vtt.core.recorder import Recording
-from vtt.core.runner import run
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
     SIM,
@@ -31,6 +30,8 @@ from vtt.experiments.common import (
     TrialSpec,
     recording_path,
     snapshot_path,
+    supervised_run,
+    trial_faults,
     trial_metadata,
 )
 from vtt.sim.backend import SimParams
@@ -207,12 +208,12 @@ def run_grasp_trial(
                     return True
             return False
 
-        recording = run(
+        recording = supervised_run(
             controller,
             backend,
+            trial.scene.truss,
             trial.reference,
             trial.duration + CONTROL_PERIOD,
-            CONTROL_PERIOD,
             trial_metadata(spec, sim) | dict(trial.metadata),
             on_tick,
         )
@@ -222,4 +223,5 @@ def run_grasp_trial(
         np.save(Path(out_dir) / snapshot_path(spec), np.array(states))
     outcome = GraspOutcome(spec, trial, recording, dropped[0] if dropped else None)
     values = metrics(outcome)
-    return TrialResult(spec, values.to_json(), path, failure(values, outcome))
+    faults = trial_faults(recording)
+    return TrialResult(spec, values.to_json(), path, failure(values, outcome), faults=faults)

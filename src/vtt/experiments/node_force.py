@@ -26,11 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from vtt.control.config import CONTROL_PERIOD, ControllerConfig
+from vtt.control.config import ControllerConfig
 from vtt.control.reference import Reference
 from vtt.control.registry import make_controller
 from vtt.core.recorder import Recording
-from vtt.core.runner import run
 from vtt.experiments import plots
 from vtt.experiments.backends import BackendFactory
 from vtt.experiments.common import (
@@ -41,6 +40,7 @@ from vtt.experiments.common import (
     saved_result,
     scene_options,
     summary_agreement,
+    supervised_run,
     trial_metadata,
 )
 from vtt.experiments.force_response import (
@@ -131,7 +131,7 @@ def run_node_force(
 
     duration = ramp_hold_duration(target, RAMP_RATE, SETTLE_TIME, hold_time)
     with make_backend(scene, sim, seed) as backend:
-        recording = run(ctrl, backend, reference, duration, CONTROL_PERIOD, metadata)
+        recording = supervised_run(ctrl, backend, truss, reference, duration, metadata)
     t = recording["time"]
     along = recording[f"load_cell_{CELL}"] @ axis
     window = (t >= SETTLE_TIME - TARE_WINDOW) & (t < SETTLE_TIME)
