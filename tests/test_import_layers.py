@@ -21,7 +21,7 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 
 #: The layers, bottom first: (layer, module prefixes). The longest matching prefix wins.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("base", ("vtt.errors", "vtt.files", "vttmod.hardware")),
+    ("base", ("vtt.errors", "vtt.files", "vtt.compile", "vtt.colors", "vttmod.hardware")),
     ("module logic", ("vttmod",)),
     ("firmware", ("vttfw",)),
     ("truss model", ("vtt.truss",)),
@@ -51,6 +51,9 @@ RESTRICTED = {
     "serial": ("vtt.backends.bridge",),
     "cyclonedds": ("vtt.ros",),
     "matplotlib": ("vtt.experiments.plots", "vtt.tasks.figures"),
+    # numba compiles through vtt.compile; the twin's kernel binds mj_step with it
+    "numba": ("vtt.compile", "vtt.sim.kernel"),
+    "llvmlite": ("vtt.sim.kernel",),
 }
 
 #: What module-logic code may import from outside itself (MicroPython has these).

@@ -32,6 +32,7 @@ from vtt.cli import (
     statics,
     tasks,
     video,
+    view,
 )
 from vtt.cli.common import EXIT_BAD_INPUT, EXIT_INTERNAL_ERROR, Parser, error_line
 from vtt.errors import VttError
@@ -39,7 +40,7 @@ from vtt.errors import VttError
 #: Subcommand modules, in the order ``vtt --help`` lists them.
 COMMANDS = (
     info, statics, fk, sim, firmware, robot, reproduce, report, calibrate, demo, log, export,
-    tasks, run, plot, video,
+    tasks, run, view, plot, video,
 )  # fmt: skip
 
 
