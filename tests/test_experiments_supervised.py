@@ -1,7 +1,8 @@
 """The experiments' trials run under the supervisor: a fault is held and kept in the result."""
 
 from vtt.core.backend import InjectedFault
-from vtt.experiments.common import SIM, TrialResult, saved_result, trial_faults
+from vtt.experiments.backends import BackendFactory
+from vtt.experiments.common import TrialResult, saved_result, trial_faults
 from vtt.experiments.node_force import run_node_force, trials
 from vtt.sim.backend import SimParams
 from vttmod.modes import MODE_HOLD
@@ -9,7 +10,7 @@ from vttmod.modes import MODE_HOLD
 
 def test_a_module_fault_in_a_trial_holds_every_module_and_is_in_the_trials_result(tmp_path):
     def faulty(scene, sim, seed):
-        backend = SIM(scene, sim, seed)
+        backend = BackendFactory("emulator")(scene, sim, seed)
         backend.inject(InjectedFault("load_cell_saturated", backend.member_names[0]))
         return backend
 

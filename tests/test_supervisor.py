@@ -11,9 +11,9 @@ import pytest
 
 from vtt.core.signals import Command, ControllerDiagnostics, MemberCommand, ModuleState, Observation
 from vtt.core.supervisor import LINK_TIMEOUT, Supervisor
+from vtt.errors import BackendError
 from vtt.session import run_task
 from vtt.tasks.io import load_task, task_from_dict, task_to_dict
-from vtt.tasks.library import find_task
 from vtt.truss.library import configuration
 from vttmod.modes import MODE_HOLD, STATUS_SATURATED, STATUS_SENSOR
 
@@ -130,43 +130,22 @@ def test_vtt_run_refuses_the_prism_before_it_runs():
 
 
 @pytest.mark.parametrize(
-    ("kind", "seen", "latency"),
+    ("kind", "extra"),
     [
-        ("load_cell_stuck", {"sensor"}, 2.0),  # 200 module ticks with the motor driving
-        ("load_cell_saturated", {"sensor", "nan_reading"}, 0.0),
-        ("power_off", {"link_loss"}, LINK_TIMEOUT),
-        ("reboot", {"link_loss"}, LINK_TIMEOUT),
+        ("load_cell_stuck", {"member": "m03"}),
+        ("load_cell_saturated", {"member": "m03"}),
+        ("power_off", {"member": "m03"}),
+        ("reboot", {"member": "m03"}),
+        ("link_loss", {"duration": 1.0}),
     ],
 )
-def test_module_faults_scripted_on_the_twin_are_seen_from_what_the_modules_report(
-    kind, seen, latency
+def test_the_compiled_twin_refuses_scripted_faults_before_the_run_naming_the_emulator(
+    kind, extra
 ):
     data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
-    data["faults"] = [{"type": kind, "at": 3.0, "member": "m03"}]
-    result = run_task(task_from_dict(data), "sim")
-    assert not result.ok
-    assert {f.kind for f in result.faults} == seen and {f.member for f in result.faults} == {"m03"}
-    first = min(f.time for f in result.faults) - 3.0
-    assert latency < first <= latency + 0.06  # plus up to a report period, the radio, a tick
-    s = result.recording.signals
-    tick = int(np.argmax(s["time"] >= min(f.time for f in result.faults) - 1e-9))
-    assert np.all(s["cmd_mode"][tick:] == MODE_HOLD) and s["supervisor_held"][tick:].all()
-
-
-@pytest.mark.parametrize(("burst", "faulted"), [(0.1, False), (1.0, True)])
-def test_a_burst_of_link_loss_on_the_twin_is_a_fault_only_past_the_link_timeout(burst, faulted):
-    data = task_to_dict(find_task("tetrahedron_push_z"))
-    data["faults"] = [{"type": "link_loss", "at": 2.0, "duration": burst}]
-    result = run_task(task_from_dict(data), "sim")
-    assert result.ok != faulted
-    if faulted:
-        lost = [f for f in result.faults if f.kind == "link_loss"]
-        assert result.faults[: len(lost)] == lost  # first: every module's link, once each
-        assert len(lost) == 6
-        # the modules' watchdogs held them meanwhile; their status arrives when the link is back
-        assert {f.kind for f in result.faults} <= {"link_loss", "watchdog"}
-        first = min(f.time for f in result.faults) - 2.0
-        assert LINK_TIMEOUT < first <= LINK_TIMEOUT + 0.06  # plus up to a report and a tick
+    data["faults"] = [{"type": kind, "at": 3.0, **extra}]
+    with pytest.raises(BackendError, match=f"SimBackend cannot inject a '{kind}'.*emulator"):
+        run_task(task_from_dict(data), "sim")
 
 
 def test_the_fault_is_in_the_mcap_log_and_on_diagnostics(tmp_path):

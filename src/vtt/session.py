@@ -217,6 +217,12 @@ def run_task(
         truss, task.supervisor.policy, task.supervisor.rejection_ticks, on_fault=tripped
     )
     robot = make_backend(backend, scene, params, task.twin.seed, port)
+    try:
+        for fault in faults:
+            robot.check_injectable(fault.kind)
+    except BaseException:
+        robot.close()
+        raise
 
     def on_tick(t: float, observation: Observation, command: Command) -> bool:
         """Scene events and scripted faults due by ``t`` [s], the progress line, a stop."""

@@ -31,11 +31,12 @@ flash keeps its config), a stuck or saturated load cell.
 from __future__ import annotations
 
 import hashlib
+import math
 import os
 import select
 import time
 import tty
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -43,12 +44,11 @@ import numpy as np
 
 from vtt.backends.bridge import HardwareBackend, SerialHost
 from vtt.backends.robot import Robot, RobotModule
-from vtt.core.backend import Backend, InjectedFault, LinkStatistics, SceneControl
+from vtt.core.backend import FAULT_KINDS, Backend, InjectedFault, LinkStatistics, SceneControl
 from vtt.core.recorder import Column
 from vtt.core.signals import MemberCommand, ModuleSettings, Observation
 from vtt.errors import BackendError
 from vtt.sim.backend import SimParams, TrussPlant, module_overrides
-from vtt.sim.faults import LinkBurst, burst
 from vtt.sim.link import RadioLinks
 from vtt.sim.scene import Scene
 from vttfw.fake_hw import FakeMachine, FakeRadio, HX711Chip
@@ -207,6 +207,47 @@ class _Module:
         board.config_file = self.flash
         self.air.inbox.clear()
         self.firmware = MemberFirmware(board, emulator.key)
+
+
+class LinkBurst:
+    """A radio link during a burst of loss: every frame sent before ``until`` [s] on
+    ``clock`` is lost; frames already in the air still arrive. An ideal link (``links``
+    None) carries the frames sent after the burst at once, as it did before."""
+
+    def __init__(self, links: Any, until: float, clock: Callable[[], float]) -> None:
+        self.links, self.until, self.clock = links, until, clock
+        self._ideal: list[tuple[int, Any]] = []  # (member index, message) in flight
+
+    def send(self, now: float, messages: list, size: int, members: list[int] | None = None) -> None:
+        if self.clock() < self.until - 1e-9:
+            return
+        if self.links is not None:
+            self.links.send(now, messages, size, members)
+            return
+        targets = range(len(messages)) if members is None else members
+        self._ideal.extend(zip(targets, messages, strict=True))
+
+    def deliver(self, now: float) -> list:
+        if self.links is not None:
+            return self.links.deliver(now)
+        arrived, self._ideal = self._ideal, []
+        return arrived
+
+    def next_arrival(self) -> float:
+        if self.links is not None:
+            return self.links.next_arrival()
+        return -math.inf if self._ideal else math.inf
+
+    def __getattr__(self, name: str) -> Any:  # statistics and the rest: the link's own
+        return getattr(self.links, name)
+
+
+def burst(links: Any, until: float, clock: Callable[[], float]) -> LinkBurst:
+    """``links`` lost until ``until`` [s]: a burst started, or one under way lengthened."""
+    if isinstance(links, LinkBurst):
+        links.until = max(links.until, until)
+        return links
+    return LinkBurst(links, until, clock)
 
 
 class Emulator:
@@ -487,6 +528,7 @@ class EmulatorBackend(Backend):
         faults: Faults | None = None,
         **bridge_options: Any,
     ) -> None:
+        self.fault_kinds = tuple(FAULT_KINDS)
         self._build = (scene, params or SimParams(), seed, faults, bridge_options)
         self._started = False
         self._power_up(self._build[1])
@@ -555,6 +597,7 @@ class EmulatorBackend(Backend):
 
     def inject(self, fault: InjectedFault) -> None:
         """``fault`` in the emulated robot: its electronics, its power or its radio."""
+        self.check_injectable(fault.kind)
         emulator, member = self.emulator, fault.member
         if fault.kind == "link_loss":
             emulator.link_loss(fault.duration)

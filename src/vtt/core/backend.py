@@ -148,6 +148,10 @@ class Backend(abc.ABC):
     #: Smallest time step of the backend [s]; the control period must be a whole multiple.
     timestep: float
 
+    #: The kinds of :data:`FAULT_KINDS` :meth:`inject` can make happen, and why not the others.
+    fault_kinds: tuple[str, ...] = ()
+    no_injection = "on a real robot, make it happen"
+
     @property
     @abc.abstractmethod
     def member_names(self) -> tuple[str, ...]:
@@ -209,10 +213,15 @@ class Backend(abc.ABC):
         """Make ``fault`` happen now, in the modules' electronics or the radio (never in what
         the supervisor reads directly); a backend that cannot (the real robot) raises
         :class:`~vtt.errors.BackendError` saying so."""
-        raise BackendError(
-            f"{type(self).__name__} cannot inject a '{fault.kind}' fault: on a real robot, "
-            "make it happen"
-        )
+        self.check_injectable(fault.kind)
+
+    def check_injectable(self, kind: str) -> None:
+        """Raise :class:`~vtt.errors.BackendError` naming why, unless :meth:`inject` can do
+        ``kind`` (checked before a run, so that a scripted fault never fails half-way)."""
+        if kind not in self.fault_kinds:
+            raise BackendError(
+                f"{type(self).__name__} cannot inject a '{kind}' fault: {self.no_injection}"
+            )
 
     def record_columns(self) -> tuple[Column, ...]:
         """The extra signals :meth:`record` gives on every tick (true positions,

@@ -31,13 +31,12 @@ import mujoco
 import numpy as np
 
 from vtt.compile import FastCall, compiled
-from vtt.core.backend import Backend, InjectedFault, LinkStatistics, MemberLink, unsupported
+from vtt.core.backend import Backend, LinkStatistics, MemberLink, unsupported
 from vtt.core.recorder import Column
 from vtt.core.runner import check_period
 from vtt.core.signals import MemberCommand, ModuleSettings, ModuleState, Observation
 from vtt.errors import BackendError, SimulationError
 from vtt.sim.actuator import SpiralZipperParams
-from vtt.sim.faults import inject_twin
 from vtt.sim.kernel import (
     C_BREAKAWAY_PWM,
     C_CELL_NOISE_STD,
@@ -309,6 +308,9 @@ class SimBackend(Backend):
             the same run.
     """
 
+    # The modules and the radio run inside the compiled kernel: nothing to inject into yet.
+    no_injection = "the twin's modules and radio run in its compiled kernel; use the emulator"
+
     def __init__(self, scene: Scene, params: SimParams | None = None, seed: int = 0) -> None:
         self.params = params = params or SimParams()
         self.plant = TrussPlant(scene, params.plant, seed)
@@ -499,9 +501,6 @@ class SimBackend(Backend):
     @property
     def scene(self) -> TwinSceneControl:
         return self.plant.scene_control
-
-    def inject(self, fault: InjectedFault) -> None:
-        inject_twin(self, fault)
 
     def record_columns(self) -> tuple[Column, ...]:
         return self.plant.record_columns()
