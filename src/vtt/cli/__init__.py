@@ -27,6 +27,7 @@ from vtt.cli import (
     report,
     reproduce,
     robot,
+    ros2,
     run,
     sim,
     statics,
@@ -40,7 +41,7 @@ from vtt.errors import VttError
 #: Subcommand modules, in the order ``vtt --help`` lists them.
 COMMANDS = (
     info, statics, fk, sim, firmware, robot, reproduce, report, calibrate, demo, log, export,
-    tasks, run, view, plot, video,
+    tasks, run, view, ros2, plot, video,
 )  # fmt: skip
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import datetime
 import json
-import multiprocessing
 import os
 import shutil
 import subprocess
@@ -13,8 +12,8 @@ import sys
 import time
 import traceback
 from collections.abc import Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import replace
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +29,7 @@ from vtt.experiments.common import (
     TrialResult,
     TrialSpec,
     available_experiments,
+    base_seed,
     calibrated_params,
     experiment_module,
     fitted_names,
@@ -37,7 +37,8 @@ from vtt.experiments.common import (
     params_to_json,
 )
 from vtt.experiments.errors import ExperimentError
-from vtt.experiments.report import write_report
+from vtt.experiments.executor import open_executor, run_each
+from vtt.experiments.report import SPREAD_KEY, seed_spread, write_report
 from vtt.files import load_file
 from vtt.sim.backend import SimParams
 
@@ -101,35 +102,31 @@ def run_trials(
     jobs: int = 1,
     progress=None,
     make_backend: BackendFactory = SIM,
+    scheduler: str | None = None,
 ) -> list[TrialResult]:
-    """Run ``specs`` over ``jobs`` processes on backends from ``make_backend``; results
-    in the order of ``specs``."""
+    """Run ``specs`` on backends from ``make_backend``, over ``jobs`` local processes or
+    on the Dask cluster at ``scheduler`` (:mod:`vtt.experiments.executor`); results in
+    the order of ``specs``."""
     out_dir = Path(out_dir)
-    results: list[TrialResult | None] = [None] * len(specs)
-    if jobs <= 1 or len(specs) <= 1:
-        for i, spec in enumerate(specs):
-            results[i] = run_one(spec, sim, out_dir, make_backend)
-            if progress:
-                progress.update(results[i])
-        return [r for r in results if r is not None]
-    # Spawn: the same behaviour on every platform, and no forked MuJoCo state.
-    context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(specs)), mp_context=context) as pool:
-        # Longest first, so that the short trials fill the tail instead of one worker
-        # finishing a long trial alone.
-        order = sorted(range(len(specs)), key=lambda i: -expected_seconds(specs[i]))
-        futures = {pool.submit(run_one, specs[i], sim, out_dir, make_backend): i for i in order}
-        for future in as_completed(futures):
-            i = futures[future]
-            try:
-                results[i] = future.result()
-            except Exception as exc:  # noqa: BLE001 - the worker itself died
-                results[i] = TrialResult(
-                    specs[i], {}, None, failure=f"worker failed: {type(exc).__name__}: {exc}"
-                )
-            if progress:
-                progress.update(results[i])
-    return [r for r in results if r is not None]
+    trial = partial(run_one, sim=sim, out_dir=out_dir, make_backend=make_backend)
+
+    def worker_failed(i: int, exc: BaseException) -> TrialResult:
+        return TrialResult(
+            specs[i], {}, None, failure=f"worker failed: {type(exc).__name__}: {exc}"
+        )
+
+    # Longest first, so that the short trials fill the tail instead of one worker
+    # finishing a long trial alone.
+    order = sorted(range(len(specs)), key=lambda i: -expected_seconds(specs[i]))
+    with open_executor(min(jobs, len(specs)), scheduler) as executor:
+        return run_each(
+            trial,
+            specs,
+            executor,
+            order=order,
+            on_result=(lambda _, r: progress.update(r)) if progress else None,
+            on_error=worker_failed,
+        )
 
 
 def git_revision() -> str | None:
@@ -159,6 +156,8 @@ def reproduce(
     command: str | None = None,
     backend: str = "sim",
     force: bool = False,
+    scheduler: str | None = None,
+    seeds: int = 1,
 ) -> dict[str, Any]:
     """Run the paper's experiments and write the results and the report.
 
@@ -175,6 +174,10 @@ def reproduce(
         backend: What runs them: ``sim`` (the digital twin) or ``emulator`` (the real
             firmware, wire protocol and bridge on the twin).
         force: Replace an earlier run in ``out_dir``.
+        scheduler: Address of a Dask scheduler to run the trials on instead of local
+            processes (:mod:`vtt.experiments.executor`).
+        seeds: Run every trial at the base seeds ``seed`` .. ``seed + seeds - 1``; the
+            report's agreements are then over the seeds (median and range).
 
     Returns:
         The summary (what ``summary.json`` holds).
@@ -186,6 +189,8 @@ def reproduce(
         raise ExperimentError(f"jobs must be >= 1, got {jobs}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ExperimentError(f"seed must be an integer >= 0, got {shorten(seed)}")
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or not 1 <= seeds <= MAX_SEEDS:
+        raise ExperimentError(f"seeds must be an integer 1-{MAX_SEEDS}, got {shorten(seeds)}")
     controllers = tuple(controllers)
     if not controllers:
         raise ExperimentError("give at least one controller")
@@ -206,22 +211,28 @@ def reproduce(
 
     _clear_out_dir(out_dir, force)  # before any trial: nothing runs to be thrown away
     specs: list[TrialSpec] = []
-    for name in names:
-        for spec in experiment_module(name).trials(quick, controllers):
-            specs.append(replace(spec, seed=SEED_STRIDE * seed + spec.seed))
+    for base in range(seed, seed + seeds):
+        for name in names:
+            for spec in experiment_module(name).trials(quick, controllers):
+                # With several seeds, each one's runs go under runs/<experiment>/seed<base>/.
+                run_name = spec.name if seeds == 1 else f"seed{base}/{spec.name}"
+                specs.append(replace(spec, name=run_name, seed=SEED_STRIDE * base + spec.seed))
     sim = calibrated_params()
     started = datetime.datetime.now(datetime.UTC)
     t0 = time.perf_counter()
+    where = f"the Dask cluster at {scheduler}" if scheduler else f"{jobs} process(es)"
     print(
-        f"vtt reproduce: {len(specs)} trials of {', '.join(names)} on {jobs} process(es)",
+        f"vtt reproduce: {len(specs)} trials of {', '.join(names)} on {where}",
         file=sys.stderr,
     )
-    results = run_trials(specs, sim, out_dir, jobs, Progress(specs), make_backend)
+    results = run_trials(specs, sim, out_dir, jobs, Progress(specs), make_backend, scheduler)
     meta = {
         "format": RESULTS_FORMAT,
-        "command": command or _default_command(quick, controllers, jobs, seed, out_dir, backend),
+        "command": command
+        or _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler, seeds),
         "backend": backend,
         "seed": seed,
+        "seeds": seeds,
         "quick": quick,
         "controllers": list(controllers),
         "jobs": jobs,
@@ -239,6 +250,9 @@ def reproduce(
     (out_dir / "results.json").write_text(json.dumps(data, indent=1, default=_json_default))
     return report(out_dir)
 
+
+#: Most base seeds of one run (each one runs every trial again).
+MAX_SEEDS = 100
 
 #: What a run writes into its output directory (``--force`` removes these, nothing else).
 RUN_ENTRIES = ("results.json", "summary.json", "report.md", "runs", "figures")
@@ -271,7 +285,7 @@ def _calibration_brief() -> dict[str, Any] | None:
     return None if record is None else {k: v for k, v in record.items() if k != "search"}
 
 
-def _default_command(quick, controllers, jobs, seed, out_dir, backend) -> str:
+def _default_command(quick, controllers, jobs, seed, out_dir, backend, scheduler, seeds) -> str:
     parts = ["vtt reproduce", f"--out {out_dir}"]
     if quick:
         parts.append("--quick")
@@ -280,8 +294,12 @@ def _default_command(quick, controllers, jobs, seed, out_dir, backend) -> str:
     parts.append(f"--jobs {jobs}")
     if seed:
         parts.append(f"--seed {seed}")
+    if seeds > 1:
+        parts.append(f"--seeds {seeds}")
     if backend != "sim":
         parts.append(f"--backend {backend}")
+    if scheduler:
+        parts.append(f"--scheduler {scheduler}")
     return " ".join(parts)
 
 
@@ -299,6 +317,7 @@ META_TYPES: dict[str, tuple[type, ...]] = {
     "command": (str,),
     "backend": (str,),
     "seed": (int,),
+    "seeds": (int,),
     "quick": (bool,),
     "controllers": (list,),
     "jobs": (int,),
@@ -386,11 +405,19 @@ def report(out_dir: str | Path) -> dict[str, Any]:
     if missing:
         problems.append(f"{len(missing)} recording(s) missing (first: {missing[0].recording}): "
                         "their figures are left out")  # fmt: skip
-    summary = summarize(results, problems)
+    by_seed: dict[int, list[TrialResult]] = {}
+    for r in results:
+        by_seed.setdefault(base_seed(r.spec), []).append(r)
+    # The tables and figures are the first seed's; the agreements are over every seed.
+    per_seed = [summarize(by_seed[b], problems) for b in sorted(by_seed)]
+    summary = per_seed[0] if per_seed else {}
+    spread = seed_spread(per_seed) if len(per_seed) > 1 else None
+    written = summary if spread is None else {**summary, SPREAD_KEY: spread}
     (out_dir / "summary.json").write_text(
-        json.dumps(summary, indent=1, sort_keys=False, default=_json_default)
+        json.dumps(written, indent=1, sort_keys=False, default=_json_default)
     )
-    path = write_report(out_dir, meta, results, summary)
+    first = by_seed[min(by_seed)] if by_seed else []
+    path = write_report(out_dir, meta, results, summary, first, spread)
     if problems:
         lines = ["", "## Problems with the saved results", ""] + [f"- {p}" for p in problems]
         path.write_text(path.read_text() + "\n".join(lines) + "\n")
