@@ -139,9 +139,7 @@ def test_vtt_run_refuses_the_prism_before_it_runs():
         ("link_loss", {"duration": 1.0}),
     ],
 )
-def test_the_compiled_twin_refuses_scripted_faults_before_the_run_naming_the_emulator(
-    kind, extra
-):
+def test_the_compiled_twin_refuses_scripted_faults_before_the_run_naming_the_emulator(kind, extra):
     data = task_to_dict(load_task(EXAMPLES / "grasp_stuck_load_cell.yaml"))
     data["faults"] = [{"type": kind, "at": 3.0, **extra}]
     with pytest.raises(BackendError, match=f"SimBackend cannot inject a '{kind}'.*emulator"):
