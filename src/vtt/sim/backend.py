@@ -315,6 +315,9 @@ class SimBackend(Backend):
             the same run.
     """
 
+    # The modules and the radio run inside the compiled kernel: nothing to inject into yet.
+    no_injection = "the twin's modules and radio run in its compiled kernel; use the emulator"
+
     def __init__(self, scene: Scene, params: SimParams | None = None, seed: int = 0) -> None:
         self.params = params = params or SimParams()
         self.plant = TrussPlant(scene, params.plant, seed)
