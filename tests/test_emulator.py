@@ -15,7 +15,7 @@ from vtt.core.runner import run
 from vtt.core.signals import MemberCommand, ModuleSettings
 from vtt.core.supervisor import Supervisor
 from vtt.errors import ModuleTimeout, UnsupportedSettingError
-from vtt.sim.backend import SimBackend, SimParams
+from vtt.sim.backend import SimBackend, SimParams, module_overrides
 from vtt.sim.link import LinkParams
 from vtt.sim.scene import ExternalLoadCell, Scene
 from vtt.truss.library import configuration
@@ -356,10 +356,11 @@ def test_a_run_with_settings_deployed_before_it_is_the_run_of_a_robot_flashed_wi
     settings = ModuleSettings(dead_zone_compensation=True, force_kp=0.03)
     deployed = EmulatorBackend(scene, seed=0)
     deployed.configure(settings)
-    breakaway = deployed.emulator.params.plant.actuator.breakaway_pwm
-    flashed = EmulatorBackend(
-        scene, SimParams(module={"dead_zone_pwm": breakaway, "force_kp": 0.03}), seed=0
-    )
+    # the values a deploy of these settings writes: the break-away PWM and the drive's
+    # load term of the twin's actuator, the gain
+    values = module_overrides(settings, deployed.emulator.params.plant.actuator)
+    assert values["force_kp"] == 0.03 and values["drive_load_pwm"] > 0.0
+    flashed = EmulatorBackend(scene, SimParams(module=values), seed=0)
     a, b = node_force_step(deployed), node_force_step(flashed)
     without = node_force_step(EmulatorBackend(scene, seed=0))
     assert np.abs(a - b).max() <= 1e-9 < np.abs(a - without).max()

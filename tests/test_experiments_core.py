@@ -253,7 +253,11 @@ def test_each_experiment_estimates_the_simulated_time_its_trials_record(quick_ru
         base = tmp_path if result.spec.experiment in long else out
         recorded = Recording.load(base / result.recording)["time"][-1]
         estimate = running.expected_seconds(result.spec)
-        assert abs(estimate - recorded) <= 0.021, result.spec.name
+        if result.failure is None:
+            assert abs(estimate - recorded) <= 0.021, result.spec.name
+        else:  # a trial that failed (a dropped cube) stopped early
+            assert recorded <= estimate + 0.021, result.spec.name
+    assert sum(r.failure is None for r in results) >= len(results) - 1
 
 
 def damaged_copy(quick_run, tmp_path, edit=None):

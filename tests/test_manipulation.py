@@ -123,7 +123,7 @@ def test_the_cube_is_held_through_a_short_grasp_with_the_paper_controller(tmp_pa
 
 def test_a_rejected_tick_keeps_every_column_and_the_invalid_ticks_metric_counts_it(tmp_path):
     spec = TrialSpec(m.NAME, "xy_circle/paper/seed1", "paper", 1,
-                     {"trajectory": "xy_circle", "motion_time": 1.0})  # fmt: skip
+                     {"trajectory": "xy_circle", "motion_time": 3.0})  # fmt: skip
     trial = m.grasp_trial(spec, calibrated_params())
     bad_tick = 40
 
@@ -150,7 +150,7 @@ def test_a_rejected_tick_keeps_every_column_and_the_invalid_ticks_metric_counts_
 
 def test_the_emulator_runs_the_grasp_through_firmware_protocol_and_bridge(tmp_path):
     spec = TrialSpec(m.NAME, "xy_circle/paper/seed1", "paper", 1,
-                     {"trajectory": "xy_circle", "motion_time": 1.0})  # fmt: skip
+                     {"trajectory": "xy_circle", "motion_time": 3.0})  # fmt: skip
     sim = m.run_trial(spec, calibrated_params(), tmp_path / "sim")
     emulated = m.run_trial(spec, calibrated_params(), tmp_path / "emu", BackendFactory("emulator"))
     assert sim.failure is None and emulated.failure is None

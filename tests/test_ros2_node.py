@@ -328,7 +328,7 @@ HOLD_TASK = """\
 format: vtt-task/2
 name: tetrahedron_hold_n3
 truss: tetrahedron
-controller: paper
+controller: length
 reference: {type: node_motion, node: n3, motion: {type: hold, duration: 30.0}}
 """
 

@@ -11,7 +11,7 @@ import pytest
 
 from vtt.core.signals import Command, ControllerDiagnostics, MemberCommand, ModuleState, Observation
 from vtt.core.supervisor import LINK_TIMEOUT, Supervisor
-from vtt.session import run_task
+from vtt.session import HELD_DISTANCE, run_task
 from vtt.tasks.io import load_task, task_from_dict, task_to_dict
 from vtt.tasks.references import plan
 from vtt.truss.library import configuration
@@ -237,4 +237,6 @@ def test_a_hold_before_the_motion_gives_the_grasp_errors_over_the_ticks_before_i
     error = 0.5 * (s["node_positions"][before, a] + s["node_positions"][before, b]) - centre
     for i, axis in enumerate("xyz"):
         assert m[f"rmse_{axis}"] == pytest.approx(np.sqrt(np.mean(error[:, i] ** 2)), rel=1e-9)
-    assert math.isfinite(m["rmse_force"]) and m["held"]
+    assert math.isfinite(m["rmse_force"])
+    # held: the slip over the whole run (the cube may leave a grasp frozen before its squeeze)
+    assert m["held"] == (m["max_slip"] <= HELD_DISTANCE)

@@ -519,7 +519,10 @@ class TrussController:
             m: MemberCommand.length_mode(v)
             for m, v in zip(self.truss.member_names, lengths.tolist(), strict=True)
         }
-        diagnostics = replace(self._template, node_positions=P.copy(), fk_residual=residual)
+        # the reference's positions are the controlled nodes' P_des under length control too
+        diagnostics = replace(
+            self._template, node_positions=P.copy(), fk_residual=residual, P_des=target[self._nodes]
+        )
         return Command(commands, (), True, diagnostics)
 
     def _remember(self, command: Command, P: np.ndarray, residual: float) -> Command:

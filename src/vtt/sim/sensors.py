@@ -71,10 +71,9 @@ class LoadCellParams:
             from the module's own reading; the node-force benches tare the external
             cell with the node held); experiment 3 has no such tare, and it is the one
             mechanism found that couples its axes at the paper's scale
-            (docs/cross-axis-coupling.md). Off by default until the experiments that
-            rely on positions (4, the locomotion and ROS 2 checks) are re-checked with
-            it: a node of the paper's controller then sits centimetres off its
-            reference. False reads the middle (a massless member).
+            (docs/cross-axis-coupling.md). With it a node of the paper's controller
+            sits up to centimetres off its reference, as the paper's robot's did.
+            False reads the middle (a massless member).
     """
 
     sample_rate: float = 80.0
@@ -83,7 +82,7 @@ class LoadCellParams:
     offset_std: float = 5_000.0
     noise_std: float = 0.05
     settling_conversions: int = 4
-    at_member_end: bool = False
+    at_member_end: bool = True
     period: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
