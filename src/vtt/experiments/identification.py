@@ -59,8 +59,9 @@ from vtt.experiments.markdown import AGREEMENT_FACTOR, LOOSE_AGREEMENT_FACTOR
 from vtt.files import load_file
 
 #: The version of docs/identification.md's registered content (its "Protocol version"
-#: line): bounds, data, loss, seeds and search. A change to any of them is a new version.
-PROTOCOL_VERSION = 2
+#: line): bounds, data, loss, seeds and search, and the twin they are fitted on (version 3:
+#: the load cells at the members' ends). A change to any of them is a new version.
+PROTOCOL_VERSION = 3
 #: The records' format.
 FORMAT = "vtt-identification/1"
 
