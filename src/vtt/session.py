@@ -202,7 +202,6 @@ def run_task(
     run_time = float(duration) if duration is not None else run_duration(task, the_plan)
     params = twin_params(task)
     scene = task_scene(task, truss, params)
-    controller = task_controller(task, truss, the_plan)
     stop = stop or StopRequest()
     events = list(the_plan.events)
     faults = list(task.faults)
@@ -252,6 +251,7 @@ def run_task(
     try:
         for fault in faults:
             robot.check_injectable(fault.kind)
+        controller = task_controller(task, truss, the_plan, robot.load_cell_nodes())
     except BaseException:
         robot.close()
         raise

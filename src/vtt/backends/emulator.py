@@ -737,6 +737,9 @@ class EmulatorBackend(Backend):
     def record(self) -> dict[str, Any]:
         return self.emulator.plant.record()
 
+    def load_cell_nodes(self) -> Mapping[str, str]:
+        return self.emulator.plant.cell_nodes
+
     def link_statistics(self) -> LinkStatistics:
         return self.bridge.link_statistics()
 

@@ -20,7 +20,11 @@
   modules' dead-zone compensation switched on (see ``module_settings``): a force
   correction is lifted so that the drive moves, to the drive's load threshold plus the
   proportional term where the load binds, else to one break-away pulse; one that
-  already moves it is left alone (:func:`vttmod.member_loop.dead_zone_compensation`).
+  already moves it is left alone (:func:`vttmod.member_loop.dead_zone_compensation`);
+  (5) each module's load cell read where the robot's assembly puts it, at one end of
+  a member with mass (``ControllerConfig.load_cell_nodes``, by default the backend's
+  record): eq. (4) takes the force in the member's middle, and a cell at an end reads
+  m g / 2 times the member's slope off it, several newtons on a sloping leg.
 """
 
 from __future__ import annotations
@@ -186,6 +190,7 @@ class VttPlusController(TrussController):
     """The paper's law with integral action, velocity feed-forward and bounded distribution."""
 
     name = "vtt-plus"
+    reads_cell_ends = True
 
     def __init__(self, truss: Truss, config: ControllerConfig) -> None:
         super().__init__(truss, config)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
+from types import MappingProxyType
 
 import numpy as np
 
@@ -75,6 +76,12 @@ class ControllerConfig:
         velocity_feedforward: vtt-plus: send the trajectory's member length rates
             (J Ṗ_des) to the modules as feed-forward.
         length_squeeze: Length baseline: commanded penetration of each grasp node [m].
+        load_cell_nodes: Where each module's load cell sits, as the robot was assembled:
+            member -> the node at that end of it. Given, the controller takes each cell's
+            reading as the force at that end of a member with mass and sends its set
+            points the same way (:func:`vtt.truss.statics.load_cell_bias`); members not
+            named, and all when empty (the default), are read as eq. (4) does: the
+            force in the member's middle.
     """
 
     controlled_nodes: tuple[str, ...]
@@ -87,6 +94,7 @@ class ControllerConfig:
     integral_limit: float = INTEGRAL_LIMIT
     velocity_feedforward: bool = True
     length_squeeze: float = LENGTH_SQUEEZE
+    load_cell_nodes: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         nodes = tuple(self.controlled_nodes)
@@ -106,6 +114,12 @@ class ControllerConfig:
                     f"position_axes names '{n}', not a controlled node {list(nodes)}"
                 )
         object.__setattr__(self, "position_axes", axes)
+        cells = dict(self.load_cell_nodes)
+        if not all(isinstance(k, str) and isinstance(v, str) for k, v in cells.items()):
+            raise ControlError(
+                f"load_cell_nodes must map member names to node names, got {cells!r}"
+            )
+        object.__setattr__(self, "load_cell_nodes", MappingProxyType(cells))
         for name in ("k_force", "integral_limit", "length_squeeze"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):

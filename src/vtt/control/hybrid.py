@@ -34,7 +34,7 @@ from vtt.errors import ControlError, VttError, shorten
 from vtt.truss.kinematics import lengths_from_positions
 from vtt.truss.model import Truss
 from vtt.truss.small import SmallNodeStatics, small_forward_kinematics, small_pose
-from vtt.truss.statics import NodeStatics, weight_vector
+from vtt.truss.statics import NodeStatics, load_cell_bias, weight_vector
 
 #: Tolerance of the controller's forward kinematics [m RMS]: the tooth count
 #: quantises lengths to about a millimetre, so measured lengths of an
@@ -184,6 +184,24 @@ def _close(a: float, b: float) -> bool:
 _paper_tick = FastCall(paper_tick)
 
 
+def cell_ends(truss: Truss, load_cell_nodes: Mapping[str, str]) -> tuple[np.ndarray, np.ndarray]:
+    """Each member's load-cell end (0: its first node, 1: its second) and whether it is
+    known, from ``load_cell_nodes`` (member -> node); ControlError naming a bad entry."""
+    ends = np.zeros(truss.num_members, dtype=np.intp)
+    known = np.zeros(truss.num_members, dtype=bool)
+    for member, node in load_cell_nodes.items():
+        if member not in truss.member_names:
+            raise ControlError(f"load_cell_nodes names '{member}', not a member of the truss")
+        i = truss.member_index(member)
+        names = [truss.node_names[k] for k in truss.member_nodes[i]]
+        if node not in names:
+            raise ControlError(
+                f"load_cell_nodes puts {member}'s cell at '{node}', not one of its nodes {names}"
+            )
+        ends[i], known[i] = names.index(node), True
+    return ends, known
+
+
 class _Pose:
     """What the controller derives from one set of measured lengths.
 
@@ -221,6 +239,9 @@ class TrussController:
     """
 
     name = "base"
+    #: Whether the controller reads each load cell where the robot's assembly puts it
+    #: (:func:`~vtt.control.registry.make_controller` gives it the backend's record).
+    reads_cell_ends = False
 
     def __init__(self, truss: Truss, config: ControllerConfig) -> None:
         for node in config.controlled_nodes:
@@ -260,6 +281,7 @@ class TrussController:
             and kind.distribute is TrussController.distribute
         )
         self._k_pos = np.ascontiguousarray(config.k_pos, dtype=float)
+        self._cell_ends, self._cell_known = cell_ends(truss, config.load_cell_nodes)
         self.reset()
 
     def reset(self) -> None:
@@ -335,6 +357,10 @@ class TrussController:
         except VttError as exc:  # unreachable lengths, a mechanism, a bad length
             return self._hold(f"forward kinematics failed: {exc}")
         P = pose.fk.positions
+        bias = None
+        if self._cell_known.any():  # each known cell's reading, back to its member's middle
+            bias = np.where(self._cell_known, load_cell_bias(self.truss, P, self._cell_ends), 0.0)
+            forces = forces - bias
         if self._hold_lengths is None:
             self._hold_lengths = np.array(lengths)
             self._hold_commands = {
@@ -364,6 +390,11 @@ class TrussController:
                 limits = self.truss.force_limits[members]
                 hit = np.isclose(member_forces, limits[:, 0])
                 hit |= np.isclose(member_forces, limits[:, 1])
+        if bias is not None:  # the set points as the cells will read them
+            if table is not None:
+                table[members, 1] += bias[members]
+            else:
+                member_forces = member_forces + bias[members]
         rates = self.member_rates(pose, reference)
         commands: Mapping[str, MemberCommand]
         if reference.lengths:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 from vtt.control.baselines import DecoupledController, LengthController, VttPlusController
 from vtt.control.config import ControllerConfig
 from vtt.control.hybrid import PaperController, TrussController
@@ -17,9 +19,14 @@ CONTROLLERS: dict[str, type[TrussController]] = {
 
 
 def make_controller(
-    name: str, truss: Truss, config: ControllerConfig, **options
-) -> TrussController:
-    """The controller called ``name`` (paper, decoupled, length, vtt-plus) for ``truss``."""
+    name: str, truss: Truss, config: ControllerConfig,
+    load_cell_nodes: Mapping[str, str] | None = None, **options: object,
+) -> TrussController:  # fmt: skip
+    """The controller called ``name`` (paper, decoupled, length, vtt-plus) for ``truss``.
+
+    ``load_cell_nodes``: where the robot's load cells sit (a backend's record, see
+    :meth:`vtt.core.backend.Backend.load_cell_nodes`); a controller that reads its cells
+    that way (``reads_cell_ends``: vtt-plus) takes it unless ``config`` gives its own."""
     try:
         cls = CONTROLLERS[name]
     except KeyError:
@@ -33,4 +40,6 @@ def make_controller(
         raise ControlError(
             f"unknown options {sorted(unknown)} for '{name}'; valid: ['grasp_nodes']"
         )
-    return cls(truss, config, **options)
+    if cls.reads_cell_ends and load_cell_nodes and not config.load_cell_nodes:
+        config = config.replace(load_cell_nodes=load_cell_nodes)
+    return cls(truss, config, **options)  # type: ignore[arg-type]  # grasp_nodes only

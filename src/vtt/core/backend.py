@@ -202,6 +202,12 @@ class Backend(abc.ABC):
     def link_statistics(self) -> LinkStatistics:
         """Loss and delays of the link to each module so far."""
 
+    def load_cell_nodes(self) -> Mapping[str, str]:
+        """Where each module's load cell sits, as the robot was assembled: member -> the
+        node at that end of it. Empty when the backend does not know (a robot's is given
+        in the task's controller settings) or the cells read the members' middles."""
+        return {}
+
     def stop(self) -> None:
         """Put every module in hold (PWM 0). Must always reach the modules."""
         self.write({name: MemberCommand.hold() for name in self.member_names})

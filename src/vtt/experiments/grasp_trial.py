@@ -181,12 +181,14 @@ def grasp_trial_runner(
 
 
 def grasp_controller(
-    name: str, truss: Truss, config: ControllerConfig, grasp_nodes: tuple[str, str] | None
-) -> TrussController:
+    name: str, truss: Truss, config: ControllerConfig, grasp_nodes: tuple[str, str] | None,
+    load_cell_nodes: Mapping[str, str] | None = None,
+) -> TrussController:  # fmt: skip
     """Controller ``name`` for ``truss`` in the task's start pose, of a grasp of
-    ``grasp_nodes`` (None: no grasp): ``length`` also takes the grasp nodes (its squeeze)."""
+    ``grasp_nodes`` (None: no grasp): ``length`` also takes the grasp nodes (its squeeze);
+    ``load_cell_nodes``: the backend's record of where the load cells sit."""
     options = {"grasp_nodes": grasp_nodes} if name == "length" and grasp_nodes else {}
-    return make_controller(name, truss, config, **options)
+    return make_controller(name, truss, config, load_cell_nodes, **options)
 
 
 def run_grasp_trial(
@@ -200,14 +202,15 @@ def run_grasp_trial(
 ) -> TrialResult:
     """Run ``trial`` on a backend from ``make_backend``, save its recording (and snapshots)
     under ``out_dir``, and return the result with the hooks' ``metrics`` and ``failure``."""
-    controller = grasp_controller(
-        trial.controller, trial.scene.truss, trial.config, trial.grasp_nodes
-    )
     removals = sorted(trial.removals, key=lambda r: r.time)
     a, b = trial.grasp_indices
     states: list[np.ndarray] = []
     dropped: list[float] = []
     with make_backend(trial.scene, sim, spec.seed) as backend:
+        controller = grasp_controller(
+            trial.controller, trial.scene.truss, trial.config, trial.grasp_nodes,
+            backend.load_cell_nodes(),
+        )  # fmt: skip
         scene = backend.scene
 
         def on_tick(t: float, obs, cmd) -> bool:

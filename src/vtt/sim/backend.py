@@ -26,6 +26,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import chain
+from types import MappingProxyType
 from typing import Any
 
 import mujoco
@@ -213,6 +214,12 @@ class TrussPlant:
         # Which end of each member its load cell sits at (its module's assembly).
         ends = truss.member_nodes.copy()
         cell_end = spread_rng.integers(0, 2, m)
+        self.cell_nodes: Mapping[str, str] = MappingProxyType({})
+        if params.load_cell.at_member_end:
+            self.cell_nodes = MappingProxyType({
+                name: truss.node_names[ends[i, cell_end[i]]]
+                for i, name in enumerate(truss.member_names)
+            })  # fmt: skip
         bodies = np.asarray(index.node_bodies)[ends]
         cell_body = bodies[np.arange(m), cell_end].astype(np.int64)
         far_body = bodies[np.arange(m), 1 - cell_end].astype(np.int64)
@@ -761,6 +768,9 @@ class SimBackend(Backend):
             return None
         self._down.advance(self.plant.time)
         return self._down.channel_statistics()
+
+    def load_cell_nodes(self) -> Mapping[str, str]:
+        return self.plant.cell_nodes
 
     def link_statistics(self) -> LinkStatistics:
         """Per member: states received and lost on the way up, the fraction of commands

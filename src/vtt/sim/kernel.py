@@ -53,8 +53,9 @@ from vtt.sim.link import (
     links_due,
     links_send,
 )
-from vtt.sim.sensors import load_cell_settle, load_cells_update, member_end_force, tooth_counts
+from vtt.sim.sensors import load_cell_settle, load_cells_update, tooth_counts
 from vtt.sim.stability import StateView, looks_healthy
+from vtt.truss.statics import member_end_force
 from vttmod.modes import MODE_FORCE, MODE_HOLD, MODE_LENGTH, MODE_PWM
 from vttmod.module import REPORT_FIELDS, module_command, module_report, module_restart, module_tick
 
@@ -133,7 +134,7 @@ class PlantArrays(NamedTuple):
         cell_half_weight: Half of each member's weight [N] where its load cell sits at
             its end (``LoadCellParams.at_member_end``), else 0.
         cell_force: The axial force at each load cell [N]
-            (:func:`vtt.sim.sensors.member_end_force`).
+            (:func:`vtt.truss.statics.member_end_force`).
         cell_history, cell_history_cursor, cell_settled: The load cells' settling filter
             (:func:`vtt.sim.sensors.load_cell_settle`) and its output [N].
         constants: The ``C_*`` values.

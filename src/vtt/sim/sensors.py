@@ -62,7 +62,8 @@ class LoadCellParams:
             length, whose delay, two periods (25 ms at 80 Hz), is the filter's; 1 makes
             each conversion a point sample.
         at_member_end: The cell sits at one end of its member, between the module and
-            a node, and reads the axial force there (:func:`member_end_force`), not the
+            a node, and reads the axial force there
+            (:func:`vtt.truss.statics.member_end_force`), not the
             force at the member's middle that the controller's statics use. [hardware]
             The middle of a member is its extending column; which end carries the cell
             is each module's assembly, not given: drawn per module from the seed.
@@ -153,19 +154,6 @@ def load_cell_conversion(
     if analog < HX711_MIN:
         analog = HX711_MIN
     return int(analog)
-
-
-def member_end_force(force: float, half_weight: float, rise: float, length: float) -> float:
-    """The axial force [N] (compression positive) at the end of a uniform member whose
-    middle carries ``force`` [N]: the middle's force less the axial share of the half
-    member's weight ``half_weight`` [N] between the two, ``rise`` [m] the height of that
-    end above the other, ``length`` [m] the member's.
-
-    The controller's statics (eq. 4) give each node half of the member's weight and the
-    force at the middle along the member; a cell at the upper end reads m g / 2 times
-    the member's slope (rise / length) less, at the lower end as much more.
-    """
-    return force - half_weight * rise / length
 
 
 def load_cell_settle(

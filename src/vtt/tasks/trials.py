@@ -83,18 +83,23 @@ def start_scene(task: Task, sim: SimParams | None = None) -> Scene:
     return task_scene(task, task_truss(task), twin_params(task) if sim is None else sim)
 
 
-def task_controller(task: Task, truss: Truss, the_plan: Plan) -> Controller:
+def task_controller(
+    task: Task, truss: Truss, the_plan: Plan, load_cell_nodes: Mapping[str, str] | None = None
+) -> Controller:
     """The controller that runs ``task`` (on ``truss``, its file's pose; ``the_plan`` its
     plan), as every run builds it: the plan's member controller, or the task's controller
     and configuration for the truss in the task's start pose
-    (:func:`~vtt.tasks.references.start_truss`: a grasp sequence's opened grasp)."""
+    (:func:`~vtt.tasks.references.start_truss`: a grasp sequence's opened grasp);
+    ``load_cell_nodes``: the backend's record of where the load cells sit."""
     if the_plan.member_controller is not None:
         return with_modules(the_plan.member_controller, task.module_settings)
     config = controller_config(task, truss)
     assert config is not None  # a task without a member controller has a controller
     ref = task.reference
     grasp = (ref.nodes[0], ref.nodes[1]) if isinstance(ref, (GraspMotion, GraspSequence)) else None
-    controller = grasp_controller(task.controller.name, start_truss(task, truss), config, grasp)
+    controller = grasp_controller(
+        task.controller.name, start_truss(task, truss), config, grasp, load_cell_nodes
+    )
     return with_modules(controller, task.module_settings)
 
 
@@ -125,9 +130,9 @@ def run_task_trial(
     duration, through the supervised runner (:func:`~vtt.experiments.common.supervised_run`)."""
     truss = task_truss(task)
     the_plan = plan(task, truss)
-    controller = task_controller(task, truss, the_plan)
     duration = run_duration(task, the_plan)
     with make_backend(task_scene(task, truss, sim), sim, seed) as backend:
+        controller = task_controller(task, truss, the_plan, backend.load_cell_nodes())
         return supervised_run(controller, backend, truss, the_plan.reference, duration, metadata)
 
 

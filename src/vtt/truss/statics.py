@@ -426,3 +426,32 @@ def solve_statics(
     }
     between = int(members_between_supports(truss).sum())
     return StaticsResult(lam, reactions, residual, M - between - (n - mechanisms), mechanisms)
+
+
+def member_end_force(force, half_weight, rise, length):
+    """The axial force [N] (compression positive) at the end of a uniform member whose
+    middle carries ``force`` [N]: the middle's force less the axial share of the half
+    member's weight ``half_weight`` [N] between the two, ``rise`` [m] the height of that
+    end above the other, ``length`` [m] the member's. Scalars or arrays alike.
+
+    Eq. (4)'s statics give each node half of the member's weight and the force at the
+    middle along the member; a load cell at the upper end reads m g / 2 times the
+    member's slope (rise / length) less, at the lower end as much more. The twin's load
+    cells read it (:mod:`vtt.sim.sensors`); a controller that knows where each cell sits
+    takes it back out (:func:`load_cell_bias`).
+    """
+    return force - half_weight * rise / length
+
+
+def load_cell_bias(truss: Truss, positions: np.ndarray, cell_ends: np.ndarray) -> np.ndarray:
+    """What each member's load cell reads beyond the force in its middle [N], shape (M,),
+    with the nodes at ``positions`` (N, 3) [m] and each member's cell at its end
+    ``cell_ends[i]`` (0: the member's first node, 1: its second): :func:`member_end_force`
+    of a middle force of 0."""
+    members = np.arange(truss.num_members)
+    nodes = truss.member_nodes
+    at = positions[nodes[members, cell_ends]]
+    far = positions[nodes[members, 1 - cell_ends]]
+    length = np.linalg.norm(at - far, axis=1)
+    half_weight = 0.5 * GRAVITY * truss.member_masses
+    return member_end_force(0.0, half_weight, at[:, 2] - far[:, 2], length)
