@@ -14,6 +14,10 @@ from vtt.errors import ControlError
 from vtt.sim.backend import PlantParams, SimBackend, SimParams, TrussPlant
 from vtt.sim.scene import Scene
 from vtt.sim.sensors import LoadCellParams
+from vtt.tasks.io import task_from_dict
+from vtt.tasks.references import plan
+from vtt.tasks.spec import TaskError
+from vtt.tasks.trials import task_controller
 from vtt.truss.kinematics import lengths_from_positions
 from vtt.truss.library import GRASP_NODES, TARGET_NODES, configuration
 from vttmod.modes import MODE_FORCE
@@ -129,3 +133,20 @@ def test_a_tetrahedron_holding_its_apex_stays_put_when_its_cells_are_read_where_
             recording = run(controller, backend, lambda t: Reference({node: start}), 6.0, 0.02)
         drift[name] = np.linalg.norm(recording["true_node_positions"][:, k] - start, axis=1).max()
     assert drift["paper"] > 0.01 and drift["vtt-plus"] < 0.004, drift
+
+
+def test_a_tasks_own_cell_record_is_the_controllers_and_a_bad_one_names_the_task():
+    truss = configuration("tetrahedron")
+    data = {
+        "format": "vtt-task/2", "name": "held", "truss": "tetrahedron",
+        "controller": {"name": "vtt-plus", "settings": {"load_cell_nodes": {"m03": "n3"}}},
+        "reference": {"type": "node_motion", "node": "n3",
+                      "motion": {"type": "hold", "duration": 1.0}},
+    }  # fmt: skip
+    task = task_from_dict(data)
+    controller = task_controller(task, truss, plan(task, truss), {"m03": "n0"})
+    assert dict(controller.config.load_cell_nodes) == {"m03": "n3"}  # the robot's record wins
+    data["controller"]["settings"]["load_cell_nodes"] = {"m03": "n9"}
+    with pytest.raises(TaskError, match="task 'held': controller settings: .*'n9'"):
+        task = task_from_dict(data)
+        task_controller(task, truss, plan(task, truss))

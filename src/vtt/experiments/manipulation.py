@@ -27,7 +27,10 @@ along the grasp axis y (the classic selection); ``length`` commands the
 inverse kinematics with its squeeze penetration. ``vtt-plus`` also carries
 the cube's known weight in F_des (:func:`carried_mass`), from when the stand
 goes; its integral action, off by default (``vtt.control.config.K_INT``), would
-act across the grasp axis only (:func:`grasp_controller_config`). Every
+act across the grasp axis only (:func:`grasp_controller_config`). ``vtt-plus``
+reads each module's load cell where the twin's assembly puts it, at one end of
+its member (the backend's record, ``ControllerConfig.load_cell_nodes``); the
+others read them as eq. (4) does, as the member's middle force. Every
 controller runs on the same seeds and the calibrated simulator.
 
 Metrics per trial, over the trajectory (stand removed):

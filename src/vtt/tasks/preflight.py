@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from vtt.control.config import ControllerConfig
+from vtt.control.hybrid import cell_ends
 from vtt.control.registry import CONTROLLERS
 from vtt.core.signals import Observation
 from vtt.errors import ControlError, VttError
@@ -201,7 +202,9 @@ def controller_config(task: Task, truss: Truss | None = None) -> ControllerConfi
     if settings.get("force_members") is not None:
         settings["force_members"] = tuple(settings["force_members"])  # type: ignore[arg-type]
     try:
-        return ControllerConfig(task.controlled_nodes, **settings)  # type: ignore[arg-type]
+        config = ControllerConfig(task.controlled_nodes, **settings)  # type: ignore[arg-type]
+        cell_ends(task_truss(task) if truss is None else truss, config.load_cell_nodes)
+        return config
     except TypeError as exc:
         raise _fail(task, f"controller settings: {exc}") from exc
     except ControlError as exc:
