@@ -150,3 +150,36 @@ def test_a_tasks_own_cell_record_is_the_controllers_and_a_bad_one_names_the_task
     with pytest.raises(TaskError, match="task 'held': controller settings: .*'n9'"):
         task = task_from_dict(data)
         task_controller(task, truss, plan(task, truss))
+
+
+def test_vtt_plus_places_the_nodes_where_the_loaded_members_put_them():
+    """The counters count the band fed: a member under F is (F - F0) / k shorter than its
+    count says (F0 at the first tick, where the counts were zeroed). vtt-plus's forward
+    kinematics finds the true pose; the paper's is off by millimetres."""
+    truss = configuration("tetrahedron")
+    node = TARGET_NODES["tetrahedron"]
+    k = truss.node_index(node)
+    rng = np.random.default_rng(7)
+    first = rng.uniform(0.0, 10.0, truss.num_members)
+    loaded = first + rng.uniform(20.0, 60.0, truss.num_members)
+    P = truss.positions.copy()
+    P[k] += [0.01, -0.02, 0.015]
+    stiffness = np.array([m.stiffness for m in truss.members])
+    counted = lengths_from_positions(truss, P) + (loaded - first) / stiffness
+
+    def counted_observation(lengths, forces):
+        return Observation(0.0, {
+            m: ModuleState(float(length), float(f))
+            for m, length, f in zip(truss.member_names, lengths, forces, strict=True)
+        })  # fmt: skip
+
+    reference = Reference({node: truss.positions[k]})
+    found = {}
+    for name in ("paper", "vtt-plus"):
+        controller = make_controller(name, truss, ControllerConfig((node,)))
+        start = lengths_from_positions(truss, truss.positions)
+        controller.step(counted_observation(start, first), reference, 0.02)
+        command = controller.step(counted_observation(counted, loaded), reference, 0.02)
+        found[name] = command.diagnostics.node_positions[k]
+    assert np.linalg.norm(found["vtt-plus"] - P[k]) < 1e-6
+    assert np.linalg.norm(found["paper"] - P[k]) > 1e-3

@@ -24,7 +24,12 @@
   (5) each module's load cell read where the robot's assembly puts it, at one end of
   a member with mass (``ControllerConfig.load_cell_nodes``, by default the backend's
   record): eq. (4) takes the force in the member's middle, and a cell at an end reads
-  m g / 2 times the member's slope off it, several newtons on a sloping leg.
+  m g / 2 times the member's slope off it, several newtons on a sloping leg; (6) each
+  member's length as its counter's less its shortening under the measured force
+  (F / the member's stiffness, from the first tick's), which the counters cannot see:
+  they count the band fed into the column (1.5 mm at 30 N), so the paper's forward
+  kinematics puts a node pushing on a bench or squeezing an object millimetres ahead of
+  where it is, and eq. (6)'s position term then takes newtons off the push.
 """
 
 from __future__ import annotations
@@ -191,6 +196,7 @@ class VttPlusController(TrussController):
 
     name = "vtt-plus"
     reads_cell_ends = True
+    counts_loaded_lengths = True
 
     def __init__(self, truss: Truss, config: ControllerConfig) -> None:
         super().__init__(truss, config)

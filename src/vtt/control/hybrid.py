@@ -242,6 +242,9 @@ class TrussController:
     #: Whether the controller reads each load cell where the robot's assembly puts it
     #: (:func:`~vtt.control.registry.make_controller` gives it the backend's record).
     reads_cell_ends = False
+    #: Whether the controller takes each member's length as counted less its shortening
+    #: under the measured force (F / its stiffness), for the forward kinematics.
+    counts_loaded_lengths = False
 
     def __init__(self, truss: Truss, config: ControllerConfig) -> None:
         for node in config.controlled_nodes:
@@ -282,6 +285,7 @@ class TrussController:
         )
         self._k_pos = np.ascontiguousarray(config.k_pos, dtype=float)
         self._cell_ends, self._cell_known = cell_ends(truss, config.load_cell_nodes)
+        self._stiffness = np.array([m.stiffness for m in truss.members])  # [N/m]
         self.reset()
 
     def reset(self) -> None:
@@ -291,6 +295,7 @@ class TrussController:
         self._hold_commands: dict[str, MemberCommand] = {}
         self._hold_table = np.zeros((0, 5))
         self._last: Command | None = None
+        self._zero_forces: np.ndarray | None = None  # [N] each member's at the first tick
 
     def diagnostics_template(self) -> ControllerDiagnostics:
         """The diagnostics of a tick that computed nothing (all NaN), shaped as every tick's."""
@@ -361,6 +366,19 @@ class TrussController:
         if self._cell_known.any():  # each known cell's reading, back to its member's middle
             bias = np.where(self._cell_known, load_cell_bias(self.truss, P, self._cell_ends), 0.0)
             forces = forces - bias
+        if self.counts_loaded_lengths and not reference.length_control:
+            # A counter counts the band fed into the column: the column's and the cell's
+            # shortening under load passes no tooth. Each member is F / k shorter than
+            # its count says, less what it was at the first tick (where the counts were
+            # zeroed: the lengths are calibrated at the run's start pose).
+            if self._zero_forces is None:
+                self._zero_forces = forces.copy()
+            loaded = np.asarray(lengths) - (forces - self._zero_forces) / self._stiffness
+            try:
+                pose = self._pose_of(loaded.tolist())
+            except VttError as exc:
+                return self._hold(f"forward kinematics failed: {exc}")
+            P = pose.fk.positions
         if self._hold_lengths is None:
             self._hold_lengths = np.array(lengths)
             self._hold_commands = {
