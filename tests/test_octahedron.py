@@ -15,6 +15,8 @@ from vtt.control.sequences import (
 from vtt.experiments import octahedron as o
 from vtt.experiments.common import TrialResult, TrialSpec, calibrated_params
 from vtt.truss.kinematics import lengths_from_positions
+from vtt.truss.library import GRASP_NODES, configuration
+from vtt.truss.statics import node_forces
 
 
 def test_the_papers_offsets_land_box_1_on_pile_2_and_box_2_on_box_1():
@@ -157,3 +159,27 @@ def test_vtt_plus_alone_carries_the_boxes_weight_while_a_box_is_carried():
         forces = _trial(controller).reference(t).forces
         assert forces["g0"][2] == pytest.approx(share, rel=1e-3)
         assert forces["g1"][2] == pytest.approx(share, rel=1e-3)
+
+
+def test_the_transfers_grasp_force_is_the_controllers_own_where_it_computes_one():
+    """F_meas (the controller's eq. (4), of the readings as it reads them) where it is a
+    number; eq. (4) of the raw readings at its kinematics in the length-control ticks."""
+    truss = configuration("octahedron")
+    a, b = (truss.node_index(n) for n in GRASP_NODES["octahedron"])
+    axis = truss.positions[b] - truss.positions[a]
+    rng = np.random.default_rng(3)
+    ticks = 6
+    forces = rng.uniform(-10.0, 30.0, (ticks, truss.num_members))
+    P = np.repeat(truss.positions[None], ticks, axis=0)
+    own = rng.uniform(-20.0, 20.0, (ticks, 2, 3))
+    own[[1, 4]] = np.nan  # length-control ticks: eq. (5) not computed
+    signals = {"time": np.arange(ticks) * 0.02, "force": forces, "node_positions": P,
+               "F_meas": own}  # fmt: skip
+    got = o.measured_grasp_force(truss, signals, (a, b), axis)
+    for k in range(ticks):
+        if k in (1, 4):
+            F = node_forces(truss, forces[k], positions=P[k]).reshape(-1, 3)
+            want = grasp_force(F[a], F[b], axis)
+        else:
+            want = grasp_force(own[k, 0], own[k, 1], axis)
+        assert got[k] == pytest.approx(float(want), abs=1e-9)

@@ -244,12 +244,15 @@ PARAMS = TransferParams
 def measured_grasp_force(
     truss: Truss, signals: Mapping[str, np.ndarray], index: tuple[int, int], axis: np.ndarray
 ) -> np.ndarray:
-    """Grasp force per tick [N] from the member load cells and eq. (4), at the controller's
-    forward-kinematics node positions (what the controller measures, also in the
-    length-control phases, whose ``F_meas`` is NaN: eq. (5) is not computed there)."""
+    """Grasp force per tick [N] as the controller measures it: its own eq. (4) (``F_meas``
+    of the grasp nodes, the controlled ones in order) where it computes one; in the
+    length-control phases, where it does not (NaN), eq. (4) of the member load cells'
+    readings at its forward-kinematics node positions."""
     a, b = index
-    out = np.empty(len(signals["time"]))
-    for k, (forces, P) in enumerate(zip(signals["force"], signals["node_positions"], strict=True)):
+    own = signals["F_meas"]
+    out = grasp_force(own[:, 0], own[:, 1], axis)
+    for k in np.flatnonzero(~np.isfinite(out)):
+        forces, P = signals["force"][k], signals["node_positions"][k]
         F = node_forces(truss, forces, positions=P).reshape(-1, 3)
         out[k] = grasp_force(F[a], F[b], axis)
     return out
