@@ -68,10 +68,10 @@ class LoadCellParams:
             The middle of a member is its extending column; which end carries the cell
             is each module's assembly, not given: drawn per module from the seed.
             With the library's 1.5 kg members the difference is m g / 2 times the
-            member's slope, up to 7.4 N. Experiments 1-2 tare it away (the bench ramps
-            from the module's own reading; the node-force benches tare the external
-            cell with the node held); experiment 3 has no such tare, and it is the one
-            mechanism found that couples its axes at the paper's scale
+            member's slope, up to 7.4 N. Experiment 1's flat member does not see it;
+            experiment 2's benches tare the external cell with the node held;
+            experiment 3 has no tare of position, and it is the one mechanism found
+            that couples its axes at the paper's scale
             (docs/cross-axis-coupling.md). With it a node of the paper's controller
             sits up to centimetres off its reference, as the paper's robot's did.
             False reads the middle (a massless member).
