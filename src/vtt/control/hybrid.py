@@ -357,8 +357,11 @@ class TrussController:
             if strangers:
                 return self._hold(f"reference lengths for unknown members {shorten(strangers)}")
         lengths, forces = measurements
+        loaded = self.counts_loaded_lengths and not reference.length_control
         try:
-            pose = self._pose_of(lengths)
+            # (under load the counted lengths' pose is needed only for the first tick's
+            # cell bias: later ones take the slopes of the last tick's loaded pose)
+            pose = self._pose if loaded and self._pose is not None else self._pose_of(lengths)
         except VttError as exc:  # unreachable lengths, a mechanism, a bad length
             return self._hold(f"forward kinematics failed: {exc}")
         P = pose.fk.positions
@@ -366,7 +369,7 @@ class TrussController:
         if self._cell_known.any():  # each known cell's reading, back to its member's middle
             bias = np.where(self._cell_known, load_cell_bias(self.truss, P, self._cell_ends), 0.0)
             forces = forces - bias
-        if self.counts_loaded_lengths and not reference.length_control:
+        if loaded:
             # A counter counts the band fed into the column: the column's and the cell's
             # shortening under load passes no tooth. Each member is F / k shorter than
             # its count says, less what it was at the first tick (where the counts were
