@@ -428,7 +428,10 @@ def solve_statics(
     return StaticsResult(lam, reactions, residual, M - between - (n - mechanisms), mechanisms)
 
 
-def member_end_force(force, half_weight, rise, length):
+def member_end_force(
+    force: float | np.ndarray, half_weight: float | np.ndarray, rise: float | np.ndarray,
+    length: float | np.ndarray,
+) -> float | np.ndarray:  # fmt: skip
     """The axial force [N] (compression positive) at the end of a uniform member whose
     middle carries ``force`` [N]: the middle's force less the axial share of the half
     member's weight ``half_weight`` [N] between the two, ``rise`` [m] the height of that
@@ -454,4 +457,4 @@ def load_cell_bias(truss: Truss, positions: np.ndarray, cell_ends: np.ndarray) -
     far = positions[nodes[members, 1 - cell_ends]]
     length = np.linalg.norm(at - far, axis=1)
     half_weight = 0.5 * GRAVITY * truss.member_masses
-    return member_end_force(0.0, half_weight, at[:, 2] - far[:, 2], length)
+    return np.asarray(member_end_force(0.0, half_weight, at[:, 2] - far[:, 2], length))
