@@ -39,7 +39,12 @@ def by_hand_bias(truss, P, cells):
 
 
 def observation(truss, P, forces):
-    lengths = lengths_from_positions(truss, P)
+    """The modules' states at pose ``P`` with member forces ``forces``."""
+    return reported(truss, lengths_from_positions(truss, P), forces)
+
+
+def reported(truss, lengths, forces):
+    """The modules' states reporting ``lengths`` [m] and ``forces`` [N]."""
     return Observation(0.0, {
         m: ModuleState(float(length), float(f))
         for m, length, f in zip(truss.member_names, lengths, forces, strict=True)
@@ -167,19 +172,13 @@ def test_vtt_plus_places_the_nodes_where_the_loaded_members_put_them():
     stiffness = np.array([m.stiffness for m in truss.members])
     counted = lengths_from_positions(truss, P) + (loaded - first) / stiffness
 
-    def counted_observation(lengths, forces):
-        return Observation(0.0, {
-            m: ModuleState(float(length), float(f))
-            for m, length, f in zip(truss.member_names, lengths, forces, strict=True)
-        })  # fmt: skip
-
     reference = Reference({node: truss.positions[k]})
     found = {}
     for name in ("paper", "vtt-plus"):
         controller = make_controller(name, truss, ControllerConfig((node,)))
         start = lengths_from_positions(truss, truss.positions)
-        controller.step(counted_observation(start, first), reference, 0.02)
-        command = controller.step(counted_observation(counted, loaded), reference, 0.02)
+        controller.step(reported(truss, start, first), reference, 0.02)
+        command = controller.step(reported(truss, counted, loaded), reference, 0.02)
         found[name] = command.diagnostics.node_positions[k]
     assert np.linalg.norm(found["vtt-plus"] - P[k]) < 1e-6
     assert np.linalg.norm(found["paper"] - P[k]) > 1e-3

@@ -285,7 +285,6 @@ class TrussController:
         )
         self._k_pos = np.ascontiguousarray(config.k_pos, dtype=float)
         self._cell_ends, self._cell_known = cell_ends(truss, config.load_cell_nodes)
-        self._stiffness = np.array([m.stiffness for m in truss.members])  # [N/m]
         self.reset()
 
     def reset(self) -> None:
@@ -376,7 +375,7 @@ class TrussController:
             # zeroed: the lengths are calibrated at the run's start pose).
             if self._zero_forces is None:
                 self._zero_forces = forces.copy()
-            loaded = np.asarray(lengths) - (forces - self._zero_forces) / self._stiffness
+            loaded = np.asarray(lengths) - (forces - self._zero_forces) / self.truss.stiffness
             try:
                 pose = self._pose_of(loaded.tolist())
             except VttError as exc:
